@@ -1,0 +1,154 @@
+//! Probe cost benchmark: frame time with 0, 1 and 7 probes at several face resolutions, all
+//! in one run on one adapter, the cost of one face capture relative to the main view, and the
+//! texture memory per probe.
+//!
+//! ```text
+//! cargo run --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256] [--csv out.csv]
+//! ```
+//!
+//! Times are medians of wall-clock frame times (simulation, rendering and waiting for the GPU)
+//! after the pipelines have compiled. Absolute numbers depend on the machine; the ratios to the
+//! no-probe frame, measured in the same run, are the figures to compare.
+
+mod scene;
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use bevy::prelude::*;
+use bevy_prism::headless::HeadlessRenderer;
+use bevy_prism::prelude::*;
+use bevy_prism::probe::ProbeStats;
+
+const USAGE: &str =
+    "usage: bench_probes [--size MAIN_VIEW_PIXELS] [--frames N] [--resolutions 64,128,256] [--csv FILE]";
+
+struct Args {
+    size: u32,
+    frames: u32,
+    resolutions: Vec<u32>,
+    csv: Option<String>,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut args = Args { size: 512, frames: 15, resolutions: vec![64, 128, 256], csv: None };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        let positive = |v: &str| v.parse::<u32>().ok().filter(|v| *v > 0);
+        match flag.as_str() {
+            "--size" => args.size = positive(&value).ok_or(format!("bad --size {value:?}"))?,
+            "--frames" => args.frames = positive(&value).ok_or(format!("bad --frames {value:?}"))?,
+            "--resolutions" => {
+                args.resolutions = value
+                    .split(',')
+                    .map(|v| positive(v).ok_or(format!("bad resolution {v:?}")))
+                    .collect::<Result<_, _>>()?
+            }
+            "--csv" => args.csv = Some(value),
+            other => return Err(format!("unknown option {other:?}")),
+        }
+    }
+    Ok(args)
+}
+
+struct Measurement {
+    probes: u32,
+    resolution: u32,
+    median_ms: f64,
+    faces: u32,
+    texture_bytes: u64,
+}
+
+fn measure(size: u32, frames: u32, probes: u32, resolution: u32) -> (Measurement, String) {
+    let mut r = HeadlessRenderer::new(size, size);
+    scene::spawn(r.world_mut(), resolution, false);
+    let (sphere, mirror) = {
+        let world = r.world_mut();
+        let sphere = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.3).mesh().uv(48, 24));
+        let mirror = world.resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::mirror());
+        (sphere, mirror)
+    };
+    for i in 0..probes {
+        let x = (i as f32 - (probes as f32 - 1.0) / 2.0) * 0.7;
+        r.world_mut().spawn((
+            Mesh3d(sphere.clone()),
+            MeshMaterial3d(mirror.clone()),
+            ReflectionProbe { resolution, ..default() },
+            Transform::from_xyz(x, 1.5, -0.5),
+        ));
+    }
+    let camera = r.main_camera();
+    r.world_mut().spawn((camera, scene::camera_transform()));
+    r.settle(30);
+    r.step(2);
+    let mut times: Vec<f64> = (0..frames)
+        .map(|_| {
+            let start = Instant::now();
+            r.step(1);
+            start.elapsed().as_secs_f64() * 1000.0
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let stats = r.world().resource::<ProbeStats>().clone();
+    (
+        Measurement {
+            probes,
+            resolution,
+            median_ms: times[times.len() / 2],
+            faces: stats.faces_rendered,
+            texture_bytes: stats.texture_bytes,
+        },
+        r.adapter_name(),
+    )
+}
+
+/// Bytes per texel of a capture view's own render textures: the HDR main texture pair
+/// (`Rgba16Float`, 2 × 8 B) and the depth texture (`Depth32Float`, 4 B).
+const VIEW_TEXTURE_BYTES_PER_TEXEL: u64 = 2 * 8 + 4;
+
+fn main() -> ExitCode {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}\n{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    let (base, adapter) = measure(args.size, args.frames, 0, 0);
+    let mut rows = vec![base];
+    for &res in &args.resolutions {
+        for probes in [1, 7] {
+            rows.push(measure(args.size, args.frames, probes, res).0);
+        }
+    }
+    let base_ms = rows[0].median_ms;
+    println!("adapter: {adapter}");
+    println!("main view {0}x{0}, {1} timed frames per configuration (median)\n", args.size, args.frames);
+    println!("| probes | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let mut csv = String::from("adapter,main_view,probes,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n");
+    for m in &rows {
+        let ratio = m.median_ms / base_ms;
+        let face_cost = if m.faces > 0 { (m.median_ms - base_ms) / m.faces as f64 / base_ms } else { 0.0 };
+        let per_probe = if m.probes > 0 { m.texture_bytes / m.probes as u64 } else { 0 };
+        let views = if m.probes > 0 { 6 * (m.resolution as u64).pow(2) * VIEW_TEXTURE_BYTES_PER_TEXEL } else { 0 };
+        let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+        println!(
+            "| {} | {} | {} | {:.1} | {:.2} | {:.3} | {:.2} | {:.2} |",
+            m.probes, m.resolution, m.faces, m.median_ms, ratio, face_cost, mib(per_probe), mib(views)
+        );
+        csv += &format!(
+            "{adapter},{},{},{},{},{:.3},{:.4},{:.5},{},{}\n",
+            args.size, m.probes, m.resolution, m.faces, m.median_ms, ratio, face_cost, per_probe, views
+        );
+    }
+    if let Some(path) = args.csv {
+        if let Err(e) = std::fs::write(&path, csv) {
+            eprintln!("error: cannot write {path}: {e}");
+            return ExitCode::FAILURE;
+        }
+        println!("\nwrote {path}");
+    }
+    ExitCode::SUCCESS
+}

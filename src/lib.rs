@@ -1,0 +1,82 @@
+//! # bevy_prism
+//!
+//! Real-time dynamic reflections and refractions for [Bevy](https://bevyengine.org) 0.19.
+//!
+//! A [`ReflectionProbe`] renders the scene from its entity into an HDR cubemap (six 90° views)
+//! every frame; a [`RefractiveMaterial`] samples that cubemap for mirror reflection (and, as the
+//! crate grows, refraction, Fresnel and dispersion). Probes see each other's cubemaps *as they
+//! were at the end of the previous frame*, so reflections of reflections build up one bounce per
+//! frame, deterministically.
+//!
+//! ```no_run
+//! use bevy::prelude::*;
+//! use bevy_prism::prelude::*;
+//!
+//! fn main() {
+//!     App::new()
+//!         .add_plugins((DefaultPlugins, PrismPlugin::default()))
+//!         .add_systems(Startup, setup)
+//!         .run();
+//! }
+//!
+//! fn setup(
+//!     mut commands: Commands,
+//!     mut meshes: ResMut<Assets<Mesh>>,
+//!     mut materials: ResMut<Assets<RefractiveMaterial>>,
+//! ) {
+//!     commands.spawn((
+//!         Mesh3d(meshes.add(Sphere::new(1.0))),
+//!         MeshMaterial3d(materials.add(RefractiveMaterial::mirror())),
+//!         ReflectionProbe::default(),
+//!         Transform::from_xyz(0.0, 1.0, 0.0),
+//!     ));
+//!     commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.0, 5.0)));
+//! }
+//! ```
+//!
+//! ## How it works
+//!
+//! The data path reads in one direction:
+//!
+//! 1. [`probe`]: a [`ReflectionProbe`] component gets six capture cameras (one per cube face,
+//!    in Bevy's face order and orientation) that follow the entity's position, and six HDR face
+//!    images they render into. The probe's own entity and its descendants are removed from
+//!    its own captures.
+//! 2. [`probe::copy`]: on the GPU, after every capture view of the frame has rendered and before
+//!    any other camera renders, the face images are copied into the probe's cubemap
+//!    ([`ProbeCubemap`]).
+//! 3. [`material`]: a [`RefractiveMaterial`] on the probe entity (or on its descendants, or on an
+//!    entity that names the probe with [`UseProbe`]) is bound to that cubemap.
+//!
+//! Because captures read cubemaps that are only written between the captures and the main
+//! views, every capture in frame *t* sees the other probes as they were at the end of frame
+//! *t − 1*, whatever the spawn or camera order, and the main view sees frame *t*.
+
+pub mod headless;
+pub mod material;
+pub mod optics;
+pub mod probe;
+
+use bevy::prelude::*;
+
+pub use material::{RefractiveMaterial, UseProbe};
+pub use optics::FresnelModel;
+pub use probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
+
+/// Everything a user needs, for `use bevy_prism::prelude::*;`.
+pub mod prelude {
+    pub use crate::material::{RefractiveMaterial, UseProbe};
+    pub use crate::optics::FresnelModel;
+    pub use crate::probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
+    pub use crate::PrismPlugin;
+}
+
+/// Adds reflection probes and the refractive material. Add it after `DefaultPlugins`.
+#[derive(Default)]
+pub struct PrismPlugin;
+
+impl Plugin for PrismPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_plugins((probe::ProbePlugin, material::RefractiveMaterialPlugin));
+    }
+}

@@ -1,0 +1,322 @@
+//! [`RefractiveMaterial`]: mirror reflection and single-interface refraction from a probe's
+//! cubemap.
+//!
+//! For each fragment the shader builds the view ray `I` from the camera, reflects it about the
+//! surface normal (`R = I − 2(N·I)N`) and refracts it per colour channel with Snell's law
+//! (`η = n₁/n₂`, channel indices from the Abbe number, see [`optics::dispersed_ior`]). The
+//! reflected and refracted rays look up the cubemap *from the probe's centre* (the classic
+//! environment-map assumption: everything captured is infinitely far away). The two are
+//! weighted by the Fresnel reflectance `F` (exact dielectric by default), raised by the
+//! material's mirror `reflectance` `ρ`: `F' = ρ + (1 − ρ)F`, colour
+//! `tint · (F'·env(R) + (1 − F')·env(T))`, finally mixed with an unlit `base_color`.
+//! Back faces (the camera inside the object) swap the indices, so rays leaving the denser
+//! medium undergo total internal reflection (`F = 1`). Only the entering interface is modelled;
+//! the exit interface is a later technique (double refraction).
+//!
+//! Every formula has a CPU twin in [`optics`](crate::optics), which the tests use to predict
+//! pixels.
+//!
+//! ## Which cubemap a material samples
+//! The plugin binds [`RefractiveMaterial::environment`] automatically: an entity with
+//! [`UseProbe`] samples the named probe; otherwise the entity itself or its nearest ancestor
+//! with a [`ReflectionProbe`](crate::ReflectionProbe) (so the meshes of a glTF scene under a
+//! probe root use that probe). An entity that resolves to no probe keeps whatever
+//! `environment` you set (for example a skybox cubemap). If one material asset is shared by
+//! entities that resolve to *different* probes, each further probe's entities get their own
+//! copy of the material (logged once), since a material binds one cubemap.
+
+use bevy::asset::embedded_asset;
+use bevy::mesh::MeshVertexBufferLayoutRef;
+use bevy::pbr::{MaterialPipeline, MaterialPipelineKey};
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use bevy::render::render_asset::RenderAssets;
+use bevy::render::render_resource::{
+    AsBindGroup, AsBindGroupShaderType, RenderPipelineDescriptor, ShaderType,
+    SpecializedMeshPipelineError,
+};
+use bevy::render::texture::GpuImage;
+use bevy::shader::ShaderRef;
+
+use crate::optics::{self, FresnelModel};
+use crate::probe::ProbeCubemap;
+
+/// A surface that reflects and refracts the cubemap of a [`ReflectionProbe`](crate::ReflectionProbe).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_prism::prelude::*;
+/// fn spawn(
+///     mut commands: Commands,
+///     mut meshes: ResMut<Assets<Mesh>>,
+///     mut materials: ResMut<Assets<RefractiveMaterial>>,
+/// ) {
+///     commands.spawn((
+///         Mesh3d(meshes.add(Sphere::new(0.5))),
+///         MeshMaterial3d(materials.add(RefractiveMaterial {
+///             tint: Color::srgb(0.9, 1.0, 0.9),
+///             ..RefractiveMaterial::glass()
+///         })),
+///         ReflectionProbe::default(),
+///     ));
+/// }
+/// ```
+///
+/// Out-of-range values are clamped for the GPU and reported once with a warning (see
+/// [`RefractiveMaterial::sanitized`]).
+#[derive(Asset, AsBindGroup, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Default, Debug, Clone)]
+#[uniform(0, RefractiveMaterialUniform)]
+pub struct RefractiveMaterial {
+    /// Unlit surface colour blended over the optics by `base_color_mix`.
+    pub base_color: Color,
+    /// 0: pure reflection/refraction; 1: only `base_color`. Range `[0, 1]`.
+    pub base_color_mix: f32,
+    /// Multiplies reflected and refracted light (a coloured mirror or glass). Linear, `>= 0`.
+    pub tint: Color,
+    /// Mirror reflectance `ρ` added on top of Fresnel: `F' = ρ + (1 − ρ)F`. 1 is a perfect
+    /// mirror, 0 a bare dielectric. Range `[0, 1]`.
+    pub reflectance: f32,
+    /// Index of refraction `n_d` (at 587.6 nm). 1 is air: no bending, no Fresnel reflection.
+    /// Range `[1, 4]`; values below 1 (< 1 would need a denser outside medium) are clamped.
+    pub ior: f32,
+    /// Abbe number `V_d = (n_d − 1)/(n_F − n_C)`: lower means more dispersion (diamond 55,
+    /// crown glass 64, flint glass 30). `f32::INFINITY` turns dispersion off. Range `>= 1`.
+    pub abbe: f32,
+    /// Which Fresnel formula weights reflection against refraction.
+    pub fresnel: FresnelModel,
+    /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
+    #[texture(1, dimension = "cube")]
+    #[sampler(2)]
+    pub environment: Option<Handle<Image>>,
+}
+
+impl Default for RefractiveMaterial {
+    fn default() -> Self {
+        Self::glass()
+    }
+}
+
+impl RefractiveMaterial {
+    /// A perfect mirror (reflectance 1, no tint).
+    pub fn mirror() -> Self {
+        Self {
+            base_color: Color::WHITE,
+            base_color_mix: 0.0,
+            tint: Color::WHITE,
+            reflectance: 1.0,
+            ior: 1.0,
+            abbe: f32::INFINITY,
+            fresnel: FresnelModel::Exact,
+            environment: None,
+        }
+    }
+
+    /// Schott N-BK7 crown glass: `n_d = 1.5168`, `V_d = 64.17`.
+    pub fn glass() -> Self {
+        Self { reflectance: 0.0, ior: 1.5168, abbe: 64.17, ..Self::mirror() }
+    }
+
+    /// Water at 20 °C: `n_d = 1.3334`, `V_d = 55.6`.
+    pub fn water() -> Self {
+        Self { ior: 1.3334, abbe: 55.6, ..Self::glass() }
+    }
+
+    /// Diamond: `n_d = 2.4175`, `V_d = 55.4`.
+    pub fn diamond() -> Self {
+        Self { ior: 2.4175, abbe: 55.4, ..Self::glass() }
+    }
+
+    /// Index of refraction of the red, green and blue channels
+    /// ([`optics::CHANNEL_WAVELENGTHS`]), after sanitising.
+    pub fn channel_iors(&self) -> [f32; 3] {
+        let m = self.sanitized().0;
+        optics::CHANNEL_WAVELENGTHS.map(|l| optics::dispersed_ior(m.ior, m.abbe, l))
+    }
+
+    /// The material with every value inside its documented range, and a message for each
+    /// value that had to change.
+    pub fn sanitized(&self) -> (Self, Vec<String>) {
+        let mut m = self.clone();
+        let mut problems = Vec::new();
+        let mut fix = |name: &str, value: &mut f32, ok: bool, fallback: f32| {
+            if !ok {
+                problems.push(format!("{name} {value} is out of range; using {fallback}"));
+                *value = fallback;
+            }
+        };
+        let ior = m.ior;
+        fix("ior", &mut m.ior, ior.is_finite() && ior >= 1.0, if ior.is_finite() && ior > 4.0 { 4.0 } else { 1.0 });
+        let abbe = m.abbe;
+        fix("abbe", &mut m.abbe, abbe >= 1.0 && !abbe.is_nan(), if abbe.is_nan() || abbe <= 0.0 { f32::INFINITY } else { 1.0 });
+        let r = m.reflectance;
+        fix("reflectance", &mut m.reflectance, (0.0..=1.0).contains(&r), if r > 1.0 { 1.0 } else { 0.0 });
+        let mix = m.base_color_mix;
+        fix("base_color_mix", &mut m.base_color_mix, (0.0..=1.0).contains(&mix), if mix > 1.0 { 1.0 } else { 0.0 });
+        for (name, color) in [("tint", &mut m.tint), ("base_color", &mut m.base_color)] {
+            let c = color.to_linear();
+            let finite = [c.red, c.green, c.blue].iter().all(|v| v.is_finite() && *v >= 0.0);
+            if !finite {
+                problems.push(format!("{name} {c:?} is not a finite non-negative colour; using white"));
+                *color = Color::WHITE;
+            }
+        }
+        (m, problems)
+    }
+}
+
+/// Uniform data of a [`RefractiveMaterial`], laid out as the shader's `RefractiveMaterial`.
+#[derive(Clone, Default, ShaderType)]
+pub struct RefractiveMaterialUniform {
+    /// Linear base colour.
+    pub base_color: Vec4,
+    /// Linear tint.
+    pub tint: Vec4,
+    /// Indices of refraction for red, green, blue; `w` = `n_d`.
+    pub iors: Vec4,
+    /// Mirror reflectance.
+    pub reflectance: f32,
+    /// Base colour blend.
+    pub base_color_mix: f32,
+    /// [`FresnelModel::shader_index`].
+    pub fresnel_model: u32,
+    /// Bit 0: an environment cubemap is bound.
+    pub flags: u32,
+}
+
+impl AsBindGroupShaderType<RefractiveMaterialUniform> for RefractiveMaterial {
+    fn as_bind_group_shader_type(&self, _: &RenderAssets<GpuImage>) -> RefractiveMaterialUniform {
+        let (m, _) = self.sanitized();
+        let [r, g, b] = m.channel_iors();
+        RefractiveMaterialUniform {
+            base_color: m.base_color.to_linear().to_vec4(),
+            tint: m.tint.to_linear().to_vec4(),
+            iors: Vec4::new(r, g, b, m.ior),
+            reflectance: m.reflectance,
+            base_color_mix: m.base_color_mix,
+            fresnel_model: m.fresnel.shader_index(),
+            flags: self.environment.is_some() as u32,
+        }
+    }
+}
+
+impl Material for RefractiveMaterial {
+    fn fragment_shader() -> ShaderRef {
+        "embedded://bevy_prism/material/refractive.wgsl".into()
+    }
+
+    fn specialize(
+        _: &MaterialPipeline,
+        descriptor: &mut RenderPipelineDescriptor,
+        _: &MeshVertexBufferLayoutRef,
+        _: MaterialPipelineKey<Self>,
+    ) -> Result<(), SpecializedMeshPipelineError> {
+        // Back faces are drawn so that a camera inside the object sees its inside
+        // (refraction out of the denser medium, total internal reflection).
+        descriptor.primitive.cull_mode = None;
+        Ok(())
+    }
+}
+
+/// Samples the cubemap of the named probe entity instead of the entity's own or an ancestor's.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_prism::prelude::*;
+/// fn spawn(mut commands: Commands, material: Handle<RefractiveMaterial>, mesh: Handle<Mesh>) {
+///     let probe = commands.spawn(ReflectionProbe::default()).id();
+///     for x in [-1.0, 1.0] {
+///         commands.spawn((
+///             Mesh3d(mesh.clone()),
+///             MeshMaterial3d(material.clone()),
+///             UseProbe(probe),
+///             Transform::from_xyz(x, 0.0, 0.0),
+///         ));
+///     }
+/// }
+/// ```
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, Reflect)]
+#[reflect(Component, Debug, Clone)]
+pub struct UseProbe(pub Entity);
+
+/// Registers the material; added by [`PrismPlugin`](crate::PrismPlugin).
+pub struct RefractiveMaterialPlugin;
+
+impl Plugin for RefractiveMaterialPlugin {
+    fn build(&self, app: &mut App) {
+        embedded_asset!(app, "refractive.wgsl");
+        app.add_plugins(MaterialPlugin::<RefractiveMaterial>::default())
+            .register_type::<RefractiveMaterial>()
+            .register_type::<UseProbe>()
+            .add_systems(
+                PostUpdate,
+                (report_bad_materials, bind_probe_cubemaps).after(crate::probe::schedule::schedule_faces),
+            );
+    }
+}
+
+/// Warns once per added or changed material about values outside their ranges.
+fn report_bad_materials(
+    mut events: MessageReader<AssetEvent<RefractiveMaterial>>,
+    materials: Res<Assets<RefractiveMaterial>>,
+) {
+    for event in events.read() {
+        if let AssetEvent::Added { id } | AssetEvent::Modified { id } = event
+            && let Some(material) = materials.get(*id)
+        {
+            for problem in material.sanitized().1 {
+                warn!("RefractiveMaterial {id}: {problem}");
+            }
+        }
+    }
+}
+
+/// Points each material at the cubemap of its entity's probe.
+fn bind_probe_cubemaps(
+    mut objects: Query<(Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>)>,
+    cubemaps: Query<&ProbeCubemap>,
+    parents: Query<&ChildOf>,
+    mut materials: ResMut<Assets<RefractiveMaterial>>,
+) {
+    // Material asset -> the cubemap it was bound to this frame (first entity wins).
+    let mut bound: HashMap<AssetId<RefractiveMaterial>, AssetId<Image>> = HashMap::default();
+    for (entity, mut handle, use_probe) in &mut objects {
+        let probe = match use_probe {
+            Some(UseProbe(p)) => Some(*p),
+            None => core::iter::once(entity)
+                .chain(parents.iter_ancestors(entity))
+                .find(|e| cubemaps.contains(*e)),
+        };
+        let Some(cubemap) = probe.and_then(|p| cubemaps.get(p).ok()) else {
+            continue;
+        };
+        let cube_id = cubemap.image.id();
+        match bound.get(&handle.id()) {
+            None => {
+                bound.insert(handle.id(), cube_id);
+            }
+            Some(other) if *other == cube_id => {}
+            Some(_) => {
+                // Shared with an entity of another probe: this entity gets its own copy.
+                let Some(original) = materials.get(&handle.0) else { continue };
+                let mut copy = original.clone();
+                copy.environment = Some(cubemap.image.clone());
+                info!(
+                    "RefractiveMaterial {} is shared by entities of different probes; \
+                     {entity} gets its own copy",
+                    handle.id()
+                );
+                let new = materials.add(copy);
+                bound.insert(new.id(), cube_id);
+                handle.0 = new;
+                continue;
+            }
+        }
+        if let Some(material) = materials.get(&handle.0)
+            && material.environment.as_ref().map(|h| h.id()) != Some(cube_id)
+            && let Some(mut material) = materials.get_mut(&handle.0)
+        {
+            material.environment = Some(cubemap.image.clone());
+        }
+    }
+}

@@ -1,0 +1,330 @@
+//! CPU reference of every optical formula the shaders use.
+//!
+//! Each function here has a twin in `material/refractive.wgsl`; the render tests use these to
+//! predict what a pixel must show, so the two must stay in step. All directions are unit
+//! vectors; `incident` points *towards* the surface (from the eye), `normal` points to the side
+//! the incident ray comes from unless stated otherwise.
+//!
+//! Sources:
+//! - reflection and refraction vectors: Snell's law in vector form, as in GLSL/WGSL `reflect`
+//!   and `refract` (the WGSL specification, §17.5 "Numeric built-in functions");
+//! - exact unpolarised dielectric Fresnel: Born & Wolf, *Principles of Optics*, §1.5.2;
+//! - Schlick's approximation: C. Schlick, "An Inexpensive BRDF Model for Physically-based
+//!   Rendering", Computer Graphics Forum 13(3), 1994;
+//! - dispersion: a two-term Cauchy fit `n(λ) = A + B/λ²` through `n_d` (587.56 nm) whose
+//!   `n_F − n_C` (486.13 nm, 656.27 nm) matches the Abbe number `V_d = (n_d − 1)/(n_F − n_C)`;
+//! - absorption: the Beer–Lambert law in the `KHR_materials_volume` parameterisation
+//!   (attenuation colour reached after the attenuation distance).
+
+use bevy::math::{Vec3, Vec4};
+
+/// Fraunhofer d line (helium), the wavelength `n_d` is quoted at, in nanometres.
+pub const LAMBDA_D: f32 = 587.56;
+/// Fraunhofer F line (hydrogen), in nanometres.
+pub const LAMBDA_F: f32 = 486.13;
+/// Fraunhofer C line (hydrogen), in nanometres.
+pub const LAMBDA_C: f32 = 656.27;
+
+/// Wavelengths (nm) at which the red, green and blue channels are refracted when dispersion is
+/// evaluated per channel (the dominant wavelengths of the sRGB primaries, rounded).
+pub const CHANNEL_WAVELENGTHS: [f32; 3] = [612.0, 549.0, 465.0];
+
+/// Mirror reflection of `incident` about `normal` (`I − 2(N·I)N`), as WGSL `reflect`.
+pub fn reflect(incident: Vec3, normal: Vec3) -> Vec3 {
+    incident - 2.0 * normal.dot(incident) * normal
+}
+
+/// Refraction of `incident` through a surface with unit `normal` facing the incident side, for
+/// the ratio of indices `eta = n_incident / n_transmitted`, as WGSL `refract`.
+///
+/// Returns `None` on total internal reflection (`sin θt > 1`).
+pub fn refract(incident: Vec3, normal: Vec3, eta: f32) -> Option<Vec3> {
+    let cos_i = -normal.dot(incident);
+    let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
+    if k < 0.0 {
+        None
+    } else {
+        Some(eta * incident + (eta * cos_i - k.sqrt()) * normal)
+    }
+}
+
+/// Critical angle (radians) for light going from index `n_inside` into `n_outside`
+/// (`n_inside > n_outside`); `None` when there is no total internal reflection.
+pub fn critical_angle(n_inside: f32, n_outside: f32) -> Option<f32> {
+    (n_inside > n_outside).then(|| (n_outside / n_inside).asin())
+}
+
+/// Which Fresnel reflectance formula a material uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, bevy::reflect::Reflect)]
+pub enum FresnelModel {
+    /// Exact unpolarised dielectric Fresnel equations (average of s and p reflectances).
+    #[default]
+    Exact,
+    /// Schlick's approximation `R0 + (1 − R0)(1 − cos θ)^5`, with `cos θ` taken on the
+    /// less dense side so that it also handles the ray leaving a denser medium.
+    Schlick,
+    /// The seed report's approximation: reflectance `1 − N·V`, independent of the index.
+    /// Kept so that the accuracy chart can compare it; not physically based.
+    Ratio,
+}
+
+impl FresnelModel {
+    /// Index of the model as the shader sees it.
+    pub fn shader_index(self) -> u32 {
+        match self {
+            FresnelModel::Exact => 0,
+            FresnelModel::Schlick => 1,
+            FresnelModel::Ratio => 2,
+        }
+    }
+}
+
+/// Fraction of light reflected at an interface, with `cos_i` the cosine between the incident
+/// ray and the normal (on the incident side, in `[0, 1]`), `n_i` the index on the incident side
+/// and `n_t` the index on the other side. Returns 1 on total internal reflection.
+pub fn fresnel(model: FresnelModel, cos_i: f32, n_i: f32, n_t: f32) -> f32 {
+    let cos_i = cos_i.clamp(0.0, 1.0);
+    match model {
+        FresnelModel::Exact => fresnel_exact(cos_i, n_i, n_t),
+        FresnelModel::Schlick => fresnel_schlick(cos_i, n_i, n_t),
+        FresnelModel::Ratio => 1.0 - cos_i,
+    }
+}
+
+/// Exact unpolarised dielectric reflectance.
+pub fn fresnel_exact(cos_i: f32, n_i: f32, n_t: f32) -> f32 {
+    if n_i == n_t {
+        // No interface (also avoids 0/0 at grazing incidence).
+        return 0.0;
+    }
+    let eta = n_i / n_t;
+    let sin_t2 = eta * eta * (1.0 - cos_i * cos_i);
+    if sin_t2 >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = (1.0 - sin_t2).sqrt();
+    let rs = (n_i * cos_i - n_t * cos_t) / (n_i * cos_i + n_t * cos_t);
+    let rp = (n_i * cos_t - n_t * cos_i) / (n_i * cos_t + n_t * cos_i);
+    0.5 * (rs * rs + rp * rp)
+}
+
+/// Schlick's approximation of the reflectance.
+pub fn fresnel_schlick(cos_i: f32, n_i: f32, n_t: f32) -> f32 {
+    let r0 = ((n_i - n_t) / (n_i + n_t)).powi(2);
+    let mut cos = cos_i;
+    if n_i > n_t {
+        // Leaving the denser medium: Schlick's curve is in the angle on the rare side.
+        let eta = n_i / n_t;
+        let sin_t2 = eta * eta * (1.0 - cos_i * cos_i);
+        if sin_t2 >= 1.0 {
+            return 1.0;
+        }
+        cos = (1.0 - sin_t2).sqrt();
+    }
+    r0 + (1.0 - r0) * (1.0 - cos).powi(5)
+}
+
+/// Cauchy coefficients `(A, B)` with `B` in nm², such that `n(λ) = A + B/λ²` passes through
+/// `n_d` and has Abbe number `abbe`.
+pub fn cauchy_coefficients(n_d: f32, abbe: f32) -> (f32, f32) {
+    let inv2 = |l: f32| 1.0 / (l * l);
+    let b = (n_d - 1.0) / (abbe * (inv2(LAMBDA_F) - inv2(LAMBDA_C)));
+    (n_d - b * inv2(LAMBDA_D), b)
+}
+
+/// Index of refraction at wavelength `lambda_nm` of a material with index `n_d` and Abbe
+/// number `abbe` (no dispersion when `abbe` is infinite). Never below 1.
+pub fn dispersed_ior(n_d: f32, abbe: f32, lambda_nm: f32) -> f32 {
+    if !abbe.is_finite() {
+        return n_d;
+    }
+    let (a, b) = cauchy_coefficients(n_d, abbe);
+    (a + b / (lambda_nm * lambda_nm)).max(1.0)
+}
+
+/// Beer–Lambert transmittance after travelling `distance` through a medium that reaches
+/// `attenuation_color` after `attenuation_distance`.
+pub fn beer_lambert(attenuation_color: Vec3, attenuation_distance: f32, distance: f32) -> Vec3 {
+    if !attenuation_distance.is_finite() || attenuation_distance <= 0.0 {
+        return Vec3::ONE;
+    }
+    let t = distance / attenuation_distance;
+    Vec3::new(
+        attenuation_color.x.powf(t),
+        attenuation_color.y.powf(t),
+        attenuation_color.z.powf(t),
+    )
+}
+
+/// Cube-map lookup direction as Bevy's shaders use it: cube maps are left-handed, Bevy's world
+/// is right-handed, so Z is flipped (`environment_map.wgsl`, `skybox.wgsl`).
+pub fn cube_lookup(world_dir: Vec3) -> Vec3 {
+    Vec3::new(world_dir.x, world_dir.y, -world_dir.z)
+}
+
+/// Which cube face (0..6 in the order +X, −X, +Y, −Y, +Z, −Z of the *lookup* direction) and which
+/// `(u, v)` in `[0, 1]²` (u to the right, v downwards: texel rows top to bottom) a world
+/// direction samples, following the Vulkan/WebGPU cube-map selection rules after the Z flip.
+pub fn cube_face_uv(world_dir: Vec3) -> (usize, f32, f32) {
+    let d = cube_lookup(world_dir);
+    let a = d.abs();
+    let (face, ma, sc, tc) = if a.x >= a.y && a.x >= a.z {
+        if d.x > 0.0 { (0, a.x, -d.z, -d.y) } else { (1, a.x, d.z, -d.y) }
+    } else if a.y >= a.z {
+        if d.y > 0.0 { (2, a.y, d.x, d.z) } else { (3, a.y, d.x, -d.z) }
+    } else if d.z > 0.0 {
+        (4, a.z, d.x, -d.y)
+    } else {
+        (5, a.z, -d.x, -d.y)
+    };
+    (face, 0.5 * (sc / ma + 1.0), 0.5 * (tc / ma + 1.0))
+}
+
+/// Inverse of [`cube_face_uv`]: the (unnormalised) world direction through `(u, v)` of `face`.
+pub fn cube_face_direction(face: usize, u: f32, v: f32) -> Vec3 {
+    let sc = 2.0 * u - 1.0;
+    let tc = 2.0 * v - 1.0;
+    let d = match face {
+        0 => Vec3::new(1.0, -tc, -sc),
+        1 => Vec3::new(-1.0, -tc, sc),
+        2 => Vec3::new(sc, 1.0, tc),
+        3 => Vec3::new(sc, -1.0, -tc),
+        4 => Vec3::new(sc, -tc, 1.0),
+        _ => Vec3::new(-sc, -tc, -1.0),
+    };
+    cube_lookup(d)
+}
+
+/// Rec. 709 relative luminance of a linear RGB colour.
+pub fn luminance(rgb: Vec3) -> f32 {
+    rgb.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+/// Linear RGB of a colour given as a `Vec4` (alpha dropped).
+pub fn rgb(c: Vec4) -> Vec3 {
+    c.truncate()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f32, b: f32, tol: f32) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn dispersion_matches_catalogue_glasses() {
+        // (n_C, n_d, n_F) from the Schott catalogue and standard tables, and the Abbe numbers
+        // of the material presets.
+        for (n_c, n_d, n_f, abbe) in [
+            (1.5143, 1.5168, 1.5224, 64.17), // BK7
+            (1.3315, 1.3334, 1.3375, 55.6),  // water
+            (2.4099, 2.4175, 2.4355, 55.4),  // diamond
+        ] {
+            let (c, d, f) = (
+                dispersed_ior(n_d, abbe, LAMBDA_C),
+                dispersed_ior(n_d, abbe, LAMBDA_D),
+                dispersed_ior(n_d, abbe, LAMBDA_F),
+            );
+            assert!(close(c, n_c, 3e-4), "n_C {c} vs {n_c}");
+            assert!(close(d, n_d, 1e-5), "n_d {d} vs {n_d}");
+            assert!(close(f, n_f, 3e-4), "n_F {f} vs {n_f}");
+            // Red bends least, blue most.
+            let [r, g, b] = CHANNEL_WAVELENGTHS.map(|l| dispersed_ior(n_d, abbe, l));
+            assert!(r < g && g < b);
+        }
+        // Schott's unrounded BK7 data give V_d = 64.17; the rounded table values ≈ 63.8.
+        let bk7_abbe = (1.5168_f32 - 1.0) / (1.5224 - 1.5143);
+        assert!(close(bk7_abbe, 64.2, 0.5), "{bk7_abbe}");
+        assert_eq!(dispersed_ior(1.5, f32::INFINITY, 400.0), 1.5);
+    }
+
+    #[test]
+    fn critical_angle_of_glass() {
+        let deg = critical_angle(1.5, 1.0).unwrap().to_degrees();
+        assert!(close(deg, 41.81, 0.01), "{deg}");
+        assert!(critical_angle(1.0, 1.5).is_none());
+        // refract agrees: just below the critical angle it transmits, just above it reflects.
+        let n = Vec3::Z;
+        let dir = |deg: f32| {
+            let t = deg.to_radians();
+            Vec3::new(t.sin(), 0.0, -t.cos())
+        };
+        assert!(refract(dir(41.7), n, 1.5).is_some());
+        assert!(refract(dir(41.9), n, 1.5).is_none());
+    }
+
+    #[test]
+    fn fresnel_known_values() {
+        assert!(close(fresnel_exact(1.0, 1.0, 1.5), 0.04, 1e-6));
+        assert!(close(fresnel_schlick(1.0, 1.0, 1.5), 0.04, 1e-6));
+        // Exact Fresnel vanishes at IOR 1 for every angle; Schlick does not at grazing angles.
+        for i in 0..=90 {
+            let c = (i as f32).to_radians().cos();
+            assert!(fresnel_exact(c, 1.0, 1.0).abs() < 1e-6);
+        }
+        assert!(fresnel_schlick(85f32.to_radians().cos(), 1.0, 1.0) > 0.5);
+        // Grazing incidence reflects everything.
+        assert!(close(fresnel_exact(0.0, 1.0, 1.5), 1.0, 1e-6));
+        // Total internal reflection.
+        assert_eq!(fresnel_exact(45f32.to_radians().cos(), 1.5, 1.0), 1.0);
+        assert_eq!(fresnel_schlick(45f32.to_radians().cos(), 1.5, 1.0), 1.0);
+    }
+
+    #[test]
+    fn schlick_worst_error_for_glass() {
+        let (mut worst, mut at) = (0.0f32, 0.0f32);
+        for i in 0..=9000 {
+            let deg = i as f32 / 100.0;
+            let c = deg.to_radians().cos();
+            let e = (fresnel_schlick(c, 1.0, 1.5) - fresnel_exact(c, 1.0, 1.5)).abs();
+            if e > worst {
+                (worst, at) = (e, deg);
+            }
+        }
+        assert!(close(worst, 0.036, 0.003), "worst {worst} at {at}");
+        assert!((80.0..88.0).contains(&at), "worst at {at}");
+    }
+
+    #[test]
+    fn reflect_and_refract_vectors() {
+        let i = Vec3::new(1.0, -1.0, 0.0).normalize();
+        assert!(reflect(i, Vec3::Y).abs_diff_eq(Vec3::new(1.0, 1.0, 0.0).normalize(), 1e-6));
+        // Normal incidence goes straight through; IOR 1 never bends.
+        assert!(refract(-Vec3::Y, Vec3::Y, 1.0 / 1.5).unwrap().abs_diff_eq(-Vec3::Y, 1e-6));
+        assert!(refract(i, Vec3::Y, 1.0).unwrap().abs_diff_eq(i, 1e-6));
+        // Snell: sin θt = sin θi / n.
+        let t = refract(i, Vec3::Y, 1.0 / 1.5).unwrap();
+        assert!(close(t.x, (45f32.to_radians().sin()) / 1.5, 1e-6));
+    }
+
+    #[test]
+    fn cube_faces_round_trip() {
+        let dirs = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::NEG_Z, Vec3::Z];
+        for (face, d) in dirs.iter().enumerate() {
+            let (f, u, v) = cube_face_uv(*d);
+            assert_eq!(f, face, "{d}");
+            assert!(close(u, 0.5, 1e-6) && close(v, 0.5, 1e-6));
+        }
+        for face in 0..6 {
+            for (u, v) in [(0.1, 0.2), (0.9, 0.4), (0.5, 0.95)] {
+                let d = cube_face_direction(face, u, v);
+                let (f, u2, v2) = cube_face_uv(d);
+                assert_eq!(f, face);
+                assert!(close(u, u2, 1e-5) && close(v, v2, 1e-5));
+            }
+        }
+        // The top rows of the side faces look up.
+        assert!(cube_face_direction(0, 0.5, 0.0).y > 0.0);
+        assert!(cube_face_direction(4, 0.5, 0.0).y > 0.0);
+    }
+
+    #[test]
+    fn beer_lambert_reaches_colour_at_distance() {
+        let c = Vec3::new(0.5, 0.8, 1.0);
+        assert!(beer_lambert(c, 2.0, 2.0).abs_diff_eq(c, 1e-6));
+        assert!(beer_lambert(c, 2.0, 0.0).abs_diff_eq(Vec3::ONE, 1e-6));
+        assert!(beer_lambert(c, f32::INFINITY, 5.0).abs_diff_eq(Vec3::ONE, 1e-6));
+    }
+}

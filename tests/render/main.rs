@@ -1,0 +1,8 @@
+//! Render tests: real frames through wgpu (lavapipe on machines without a GPU), read back and
+//! compared with colours predicted from geometry and the `optics` module.
+//!
+//! Run with one test thread: every test builds its own small app on the one adapter.
+
+mod common;
+mod probe_capture;
+mod probe_lifecycle;

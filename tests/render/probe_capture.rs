@@ -1,0 +1,251 @@
+//! What probes capture, and what mirrors show of it.
+
+use bevy::prelude::*;
+use bevy_prism::optics::{self, cube_face_uv};
+use bevy_prism::prelude::*;
+
+use crate::common::*;
+
+const RED: Vec3 = Vec3::new(1.0, 0.0, 0.0);
+
+/// A red cube beside a mirror sphere: the probe's +X face shows the cube where its silhouette
+/// projects, and the sphere in the main view shows red exactly where the mirror reflection of
+/// the cube (looked up from the probe centre) is predicted, sky elsewhere. The cube is off every
+/// axis, so a flipped or mirrored lookup shows up. The main view sees the cubemap of the frame
+/// it renders: the first capture frame already shows the cube.
+#[test]
+fn mirror_sphere_reflects_red_cube() {
+    let mut r = renderer();
+    // In front of the sphere and to the right, just outside the main view: a large reflection.
+    let (cube_center, half) = (Vec3::new(2.3, 0.5, 2.0), 0.6);
+    spawn_box(&mut r, cube_center, 2.0 * half, RED);
+    let sphere_mesh = mesh(&mut r, sphere(1.0));
+    let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+    let probe = r
+        .world_mut()
+        .spawn((sphere_mesh, mirror, ReflectionProbe { resolution: 64, ..default() }, Transform::IDENTITY))
+        .id();
+    let eye = Vec3::new(0.0, 0.0, 5.0);
+    let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(1);
+    assert!(r.exit_requested().is_none(), "render error");
+
+    // Every face, texel by texel: red where the ray from the probe centre hits the cube.
+    let mut red_texels = 0;
+    for f in 0..6 {
+        let face = r.read_probe_face(probe, f).unwrap();
+        assert_eq!(face.non_finite_count(), 0);
+        let size = face.width;
+        let predict = |x: u32, y: u32| {
+            let (u, v) = ((x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
+            let dir = optics::cube_face_direction(f, u, v).normalize();
+            Some(if hit_box(Vec3::ZERO, dir, cube_center, half) { RED } else { SKY })
+        };
+        let (compared, bad) = compare_robust(&face, predict, 0.02);
+        assert!(bad.is_empty(), "face {f}: {} of {compared} texels differ, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+        red_texels += face.pixels.iter().filter(|p| near(rgb(**p), RED, 0.02)).count();
+    }
+    assert!(red_texels >= 20, "the cube is missing from the cubemap ({red_texels} texels)");
+
+    // Main view: per-pixel prediction.
+    let view = r.read_main_view().unwrap();
+    let predict = |x, y| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        let Some(t) = hit_sphere(eye, dir, Vec3::ZERO, 1.0) else { return Some(SKY) };
+        let n = (eye + dir * t).normalize();
+        let reflected = optics::reflect(dir, n);
+        Some(if hit_box(Vec3::ZERO, reflected, cube_center, half) { RED } else { SKY })
+    };
+    let (compared, bad) = compare_robust(&view, &predict, 0.05);
+    let predicted_red = (0..VIEW * VIEW)
+        .filter(|i| predict(i % VIEW, i / VIEW) == Some(RED))
+        .count();
+    let bad_red = bad.iter().filter(|(.., want)| *want == RED).count();
+    assert!(compared > (VIEW * VIEW * 8 / 10) as usize, "too few robust pixels: {compared}");
+    assert!(predicted_red >= 30, "the scene should show a large reflection ({predicted_red} px)");
+    // The sphere's polygonal silhouette and interpolated normals allow a few stray pixels.
+    assert!(
+        bad.len() * 100 <= compared && bad_red * 5 <= predicted_red,
+        "{} of {compared} pixels ({bad_red} of {predicted_red} predicted red) differ, e.g. {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
+}
+
+/// Six coloured boxes on ±X ±Y ±Z and two markers per face (one towards the face's "up", one
+/// towards its "right") land on the predicted face and texel: every face is in Bevy's order and
+/// the right way up (not mirrored, not rotated).
+#[test]
+fn every_face_has_bevy_orientation() {
+    let mut r = renderer();
+    let axis_colors = [
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.5, 0.0),
+        Vec3::new(0.5, 0.0, 1.0),
+    ];
+    let up_marker = Vec3::new(1.0, 1.0, 0.0);
+    let right_marker = Vec3::new(0.0, 1.0, 1.0);
+    let mut objects = Vec::new();
+    for face in 0..6 {
+        let axis = optics::cube_face_direction(face, 0.5, 0.5).normalize();
+        let up = (optics::cube_face_direction(face, 0.5, 0.0) - axis).normalize();
+        let right = (optics::cube_face_direction(face, 1.0, 0.5) - axis).normalize();
+        objects.push((axis * 4.0, 1.0, axis_colors[face]));
+        objects.push((axis * 4.0 + up * 1.6, 0.6, up_marker));
+        objects.push((axis * 4.0 + right * 1.6, 0.6, right_marker));
+    }
+    for (center, size, color) in &objects {
+        spawn_box(&mut r, *center, *size, *color);
+    }
+    let probe = r.world_mut().spawn(ReflectionProbe { resolution: 64, ..default() }).id();
+    warm_up(&mut r);
+    r.step(1);
+
+    let faces: Vec<_> = (0..6).map(|f| r.read_probe_face(probe, f).unwrap()).collect();
+    for (center, _, color) in &objects {
+        let (face, u, v) = cube_face_uv(*center);
+        let got = rgb(faces[face].sample_uv(u, v));
+        assert!(
+            near(got, *color, 0.02),
+            "object at {center} should be {color} at face {face} ({u:.3}, {v:.3}), got {got}"
+        );
+    }
+    // And the face corners see sky between the objects.
+    for (f, face) in faces.iter().enumerate() {
+        let got = rgb(face.sample_uv(0.03, 0.97));
+        assert!(near(got, SKY, 0.02), "face {f} corner: {got}");
+    }
+}
+
+/// The probe's own mesh (a child, so descendants count) is hidden from its own capture, which
+/// shows what is behind it, while another probe nearby captures that mesh.
+#[test]
+fn probe_excludes_its_own_meshes() {
+    let mut r = renderer();
+    let green = Vec3::new(0.0, 1.0, 0.0);
+    spawn_box(&mut r, Vec3::new(5.0, 0.0, 0.0), 2.0, green);
+    let own = spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, RED);
+    let probe = r
+        .world_mut()
+        .spawn((ReflectionProbe { resolution: 32, ..default() }, Transform::IDENTITY))
+        .add_child(own)
+        .id();
+    let other = r
+        .world_mut()
+        .spawn((ReflectionProbe { resolution: 32, ..default() }, Transform::from_xyz(0.0, 0.0, 0.5)))
+        .id();
+    warm_up(&mut r);
+    r.step(1);
+
+    let own_face = r.read_probe_face(probe, 0).unwrap();
+    let behind = rgb(own_face.sample_uv(0.5, 0.5));
+    assert!(near(behind, green, 0.02), "own probe should see through its mesh: {behind}");
+    let (face, u, v) = cube_face_uv(Vec3::new(2.0, 0.0, -0.5));
+    let seen = rgb(r.read_probe_face(other, face).unwrap().sample_uv(u, v));
+    assert!(near(seen, RED, 0.02), "another probe must capture the mesh: {seen}");
+}
+
+/// Moving a probe: its next capture is taken from the new position.
+#[test]
+fn moved_probe_captures_from_new_position() {
+    let mut r = renderer();
+    let cube = Vec3::new(3.0, 0.0, 0.0);
+    spawn_box(&mut r, cube, 1.0, RED);
+    let probe = r
+        .world_mut()
+        .spawn((ReflectionProbe { resolution: 32, ..default() }, Transform::IDENTITY))
+        .id();
+    warm_up(&mut r);
+    r.step(1);
+    assert!(near(rgb(r.read_probe_face(probe, 0).unwrap().sample_uv(0.5, 0.5)), RED, 0.02));
+
+    let new_position = Vec3::new(0.0, 0.0, 6.0);
+    r.world_mut().get_mut::<Transform>(probe).unwrap().translation = new_position;
+    r.step(1);
+    let (face, u, v) = cube_face_uv(cube - new_position);
+    assert_eq!(face, 4, "the cube is now in front of the probe (world -Z: the +Z face)");
+    let got = rgb(r.read_probe_face(probe, face).unwrap().sample_uv(u, v));
+    assert!(near(got, RED, 0.02), "cube from the new position: {got}");
+    let old = rgb(r.read_probe_face(probe, 0).unwrap().sample_uv(0.5, 0.5));
+    assert!(near(old, SKY, 0.02), "+X face from the new position is sky: {old}");
+}
+
+/// Spawns two facing square mirrors, 2 apart and 4 wide, each with a probe at its centre, in
+/// the given order; returns the renderer and the two probe entities. From either probe the other
+/// mirror fills the whole face looking at it, so every bounce stays on the mirrors.
+fn facing_mirrors(swap: bool) -> (bevy_prism::headless::HeadlessRenderer, [Entity; 2]) {
+    let mut r = renderer();
+    let mut ids = [Entity::PLACEHOLDER; 2];
+    let order: [usize; 2] = if swap { [1, 0] } else { [0, 1] };
+    for i in order {
+        let (x, normal) = if i == 0 { (-1.0, Dir3::X) } else { (1.0, Dir3::NEG_X) };
+        let plane = mesh(&mut r, Plane3d::new(*normal, Vec2::splat(2.0)));
+        let material = refractive(&mut r, facing_material());
+        ids[i] = r
+            .world_mut()
+            .spawn((
+                plane,
+                material,
+                ReflectionProbe { resolution: 32, ..default() },
+                Transform::from_xyz(x, 0.0, 0.0),
+            ))
+            .id();
+    }
+    spawn_camera(&mut r, Vec3::new(0.0, 3.0, 6.0), Vec3::ZERO);
+    (r, ids)
+}
+
+const MIX: f32 = 0.3;
+const TINT: f32 = 0.8;
+const BASE: Vec3 = Vec3::new(1.0, 0.6, 0.2);
+
+fn facing_material() -> RefractiveMaterial {
+    RefractiveMaterial {
+        tint: Color::linear_rgb(TINT, TINT, TINT),
+        base_color: Color::linear_rgb(BASE.x, BASE.y, BASE.z),
+        base_color_mix: MIX,
+        ..RefractiveMaterial::mirror()
+    }
+}
+
+/// Two facing mirrors: each capture sees the other mirror as it was one frame earlier, so A's
+/// face towards B follows `a_t = m·c + (1 − m)·k·b_{t−1}` (and by symmetry `b_t` likewise),
+/// starting from black: after t frames, t nested reflections, converging to
+/// `m·c / (1 − (1 − m)k)`.
+/// Spawning the mirrors in the other order gives bit-identical images.
+#[test]
+fn facing_mirrors_bounce_one_level_per_frame() {
+    let (mut r, [a, b]) = facing_mirrors(false);
+    warm_up(&mut r);
+    let k = (1.0 - MIX) * TINT;
+    let mut predicted = Vec3::ZERO;
+    let mut previous = 0.0;
+    let mut frames = Vec::new();
+    for t in 1..=10 {
+        r.step(1);
+        predicted = MIX * BASE + k * predicted;
+        // A looks along +X at B (face 0); B looks along -X at A (face 1).
+        let a_sees = rgb(r.read_probe_face(a, 0).unwrap().mean_uv(0.2, 0.2, 0.8, 0.8));
+        let b_sees = rgb(r.read_probe_face(b, 1).unwrap().mean_uv(0.2, 0.2, 0.8, 0.8));
+        assert!(near(a_sees, predicted, 0.01), "frame {t}: A sees {a_sees}, predicted {predicted}");
+        assert!(near(b_sees, predicted, 0.01), "frame {t}: B sees {b_sees}, predicted {predicted}");
+        let lum = optics::luminance(a_sees);
+        assert!(lum > previous, "frame {t}: luminance must grow ({lum} after {previous})");
+        previous = lum;
+        frames.push(r.read_main_view().unwrap());
+    }
+    let limit = MIX * BASE / (1.0 - k);
+    assert!(near(predicted, limit, 0.06), "converges towards {limit}");
+
+    let (mut swapped, _) = facing_mirrors(true);
+    warm_up(&mut swapped);
+    for (t, expected) in frames.iter().enumerate() {
+        swapped.step(1);
+        let got = swapped.read_main_view().unwrap();
+        assert!(got == *expected, "frame {}: spawn order changed the image", t + 1);
+    }
+}
