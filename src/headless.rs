@@ -174,6 +174,12 @@ impl HeadlessRenderer {
             .disable::<PipelinedRenderingPlugin>();
         if LOGGER_INSTALLED.swap(true, Ordering::SeqCst) {
             plugins = plugins.disable::<LogPlugin>();
+        } else {
+            // Warnings and errors (bevy_prism's included); not Bevy's start-up chatter.
+            plugins = plugins.set(LogPlugin {
+                filter: "wgpu=error,naga=warn,bevy_app=warn,bevy_render=warn,bevy_render::renderer=error,bevy_pbr=warn".into(),
+                ..default()
+            });
         }
         app.add_plugins((plugins, PrismPlugin))
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));

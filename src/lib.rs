@@ -60,13 +60,13 @@ pub mod probe;
 use bevy::prelude::*;
 
 pub use material::{RefractiveMaterial, UseProbe};
-pub use optics::FresnelModel;
+pub use optics::{DispersionSampling, FresnelModel};
 pub use probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
 
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
 pub mod prelude {
     pub use crate::material::{RefractiveMaterial, UseProbe};
-    pub use crate::optics::FresnelModel;
+    pub use crate::optics::{DispersionSampling, FresnelModel};
     pub use crate::probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
     pub use crate::PrismPlugin;
 }

@@ -195,6 +195,137 @@ pub fn cube_face_direction(face: usize, u: f32, v: f32) -> Vec3 {
     cube_lookup(d)
 }
 
+/// Most wavelength samples a material may use ([`spectral_samples`]).
+pub const MAX_SPECTRAL_SAMPLES: usize = 9;
+
+/// CIE 1931 2° colour matching functions `(x̄, ȳ, z̄)` at `lambda_nm`, by the multi-lobe
+/// Gaussian fit of Wyman, Sloan and Shirley, "Simple Analytic Approximations to the CIE XYZ
+/// Color Matching Functions", JCGT 2(2), 2013.
+pub fn cie_xyz(lambda_nm: f32) -> Vec3 {
+    let g = |mu: f32, s1: f32, s2: f32| {
+        let t = (lambda_nm - mu) / if lambda_nm < mu { s1 } else { s2 };
+        (-0.5 * t * t).exp()
+    };
+    Vec3::new(
+        1.056 * g(599.8, 37.9, 31.0) + 0.362 * g(442.0, 16.0, 26.7) - 0.065 * g(501.1, 20.4, 26.2),
+        0.821 * g(568.8, 46.9, 40.5) + 0.286 * g(530.9, 16.3, 31.1),
+        1.217 * g(437.0, 11.8, 36.0) + 0.681 * g(459.0, 26.0, 13.8),
+    )
+}
+
+/// Linear sRGB (D65) of a CIE XYZ colour.
+pub fn xyz_to_linear_srgb(xyz: Vec3) -> Vec3 {
+    Vec3::new(
+        3.2406 * xyz.x - 1.5372 * xyz.y - 0.4986 * xyz.z,
+        -0.9689 * xyz.x + 1.8758 * xyz.y + 0.0415 * xyz.z,
+        0.0557 * xyz.x - 0.2040 * xyz.y + 1.0570 * xyz.z,
+    )
+}
+
+/// `n` wavelengths spread evenly over 400–700 nm with RGB weights: each sample's weight is the
+/// linear-sRGB response to that wavelength (negative lobes clamped to 0), normalised so that
+/// every channel's weights sum to 1 (white light with no dispersion stays white). `n` is
+/// clamped to `1..=MAX_SPECTRAL_SAMPLES`; returns `(wavelength_nm, weight)` pairs.
+pub fn spectral_samples(n: usize) -> Vec<(f32, Vec3)> {
+    let n = n.clamp(1, MAX_SPECTRAL_SAMPLES);
+    if n == 1 {
+        return vec![(LAMBDA_D, Vec3::ONE)];
+    }
+    let mut samples: Vec<(f32, Vec3)> = (0..n)
+        .map(|i| {
+            let lambda = 400.0 + (i as f32 + 0.5) * 300.0 / n as f32;
+            (lambda, xyz_to_linear_srgb(cie_xyz(lambda)).max(Vec3::ZERO))
+        })
+        .collect();
+    let total = samples.iter().fold(Vec3::ZERO, |acc, (_, w)| acc + *w);
+    for (_, w) in &mut samples {
+        *w /= total.max(Vec3::splat(1e-6));
+    }
+    samples
+}
+
+/// How a dielectric's dispersion is sampled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, bevy::reflect::Reflect)]
+pub enum DispersionSampling {
+    /// One refracted ray per colour channel, at [`CHANNEL_WAVELENGTHS`] (3 cubemap lookups).
+    #[default]
+    PerChannel,
+    /// `n` wavelengths (clamped to `2..=9`) weighted to RGB by the CIE colour matching
+    /// functions ([`spectral_samples`]): smoother rainbows, `n` lookups.
+    Spectral(u32),
+}
+
+/// The optical parameters of a surface, exactly as the shader receives them, with the
+/// shading model on the CPU ([`SurfaceOptics::shade`]) for predictions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfaceOptics {
+    /// Linear tint of reflected and refracted light.
+    pub tint: Vec3,
+    /// Linear unlit base colour, blended by `base_color_mix`.
+    pub base_color: Vec3,
+    /// Blend towards `base_color`, in `[0, 1]`.
+    pub base_color_mix: f32,
+    /// Mirror reflectance `ρ`: `F' = ρ + (1 − ρ)F`.
+    pub reflectance: f32,
+    /// Fresnel formula.
+    pub fresnel: FresnelModel,
+    /// Wavelength samples: RGB weight (summing to 1 per channel over all samples) and index
+    /// of refraction. One sample with weight 1 means no dispersion.
+    pub samples: Vec<(Vec3, f32)>,
+    /// Absorption coefficient per unit length (Beer–Lambert), per channel.
+    pub absorption: Vec3,
+    /// Path length through the medium at normal incidence (a sphere's diameter); the path of
+    /// a ray refracted at angle θt is `thickness · cos θt`, exact for spheres.
+    pub thickness: f32,
+}
+
+impl SurfaceOptics {
+    /// The colour the surface shows along `incident` (unit, from the eye), with geometric
+    /// `normal` (any orientation, any length: a zero or non-finite normal counts as facing the
+    /// eye), where the eye is `eye_distance` from the surface point and `env` gives the
+    /// radiance of the environment in a world direction. Mirrors `fragment` in
+    /// `refractive.wgsl`.
+    pub fn shade(&self, incident: Vec3, normal: Vec3, eye_distance: f32, env: impl Fn(Vec3) -> Vec3) -> Vec3 {
+        let len2 = normal.length_squared();
+        let mut n = if len2 > 1e-12 && len2 < 1e30 { normal / len2.sqrt() } else { -incident };
+        let inside = n.dot(incident) > 0.0;
+        if inside {
+            n = -n;
+        }
+        let cos_i = (-n.dot(incident)).clamp(0.0, 1.0);
+        let reflected = env(reflect(incident, n));
+        let mut reflect_weight = Vec3::ZERO;
+        let mut refracted = Vec3::ZERO;
+        if self.reflectance >= 1.0 {
+            reflect_weight = Vec3::ONE;
+        } else {
+            for (weight, ior) in &self.samples {
+                let (n_i, n_t) = if inside { (*ior, 1.0) } else { (1.0, *ior) };
+                // Total internal reflection reflects everything, whatever the Fresnel model.
+                let Some(t) = refract(incident, n, n_i / n_t) else {
+                    reflect_weight += *weight;
+                    continue;
+                };
+                let f = fresnel(self.fresnel, cos_i, n_i, n_t);
+                let f = self.reflectance + (1.0 - self.reflectance) * f;
+                reflect_weight += *weight * f;
+                let mut light = env(t);
+                if !inside {
+                    let cos_t = (-n.dot(t)).max(0.0);
+                    light *= (-self.absorption * self.thickness * cos_t).exp();
+                }
+                refracted += *weight * (1.0 - f) * light;
+            }
+        }
+        let mut color = self.tint * (reflect_weight * reflected + refracted);
+        if inside {
+            // All light reaching the eye crossed the medium from this point.
+            color *= (-self.absorption * eye_distance).exp();
+        }
+        color.lerp(self.base_color, self.base_color_mix)
+    }
+}
+
 /// Rec. 709 relative luminance of a linear RGB colour.
 pub fn luminance(rgb: Vec3) -> f32 {
     rgb.dot(Vec3::new(0.2126, 0.7152, 0.0722))
@@ -326,5 +457,51 @@ mod tests {
         assert!(beer_lambert(c, 2.0, 2.0).abs_diff_eq(c, 1e-6));
         assert!(beer_lambert(c, 2.0, 0.0).abs_diff_eq(Vec3::ONE, 1e-6));
         assert!(beer_lambert(c, f32::INFINITY, 5.0).abs_diff_eq(Vec3::ONE, 1e-6));
+    }
+
+    #[test]
+    fn spectral_weights_keep_white_white() {
+        for n in [2, 3, 6, 9] {
+            let samples = spectral_samples(n);
+            assert_eq!(samples.len(), n);
+            let total = samples.iter().fold(Vec3::ZERO, |a, (_, w)| a + *w);
+            assert!(total.abs_diff_eq(Vec3::ONE, 1e-5), "{n}: {total}");
+            // Short wavelengths weigh on blue, long ones on red.
+            let (first, last) = (samples[0].1, samples[n - 1].1);
+            assert!(first.z > first.x && last.x > last.z, "{n}: {first} {last}");
+        }
+        // The CMF fit peaks where CIE's do.
+        assert!(close(cie_xyz(555.0).y, 1.0, 0.03));
+        assert!(cie_xyz(600.0).x > cie_xyz(650.0).x);
+    }
+
+    #[test]
+    fn shade_energy_and_invisibility() {
+        let glass = |ior: f32| SurfaceOptics {
+            tint: Vec3::ONE,
+            base_color: Vec3::ZERO,
+            base_color_mix: 0.0,
+            reflectance: 0.0,
+            fresnel: FresnelModel::Exact,
+            samples: vec![(Vec3::ONE, ior)],
+            absorption: Vec3::ZERO,
+            thickness: 1.0,
+        };
+        let env = |d: Vec3| if d.z < 0.0 { Vec3::new(1.0, 0.0, 0.0) } else { Vec3::new(0.0, 0.0, 1.0) };
+        let i = Vec3::new(0.3, 0.0, -1.0).normalize();
+        // IOR 1: the ray goes straight through, nothing is reflected.
+        assert!(glass(1.0).shade(i, Vec3::Z, 1.0, env).abs_diff_eq(env(i), 1e-6));
+        // Normal incidence on glass: 4 % reflected.
+        let c = glass(1.5).shade(-Vec3::Z, Vec3::Z, 1.0, env);
+        assert!(c.abs_diff_eq(Vec3::new(0.96, 0.0, 0.04), 1e-5), "{c}");
+        // From inside (the outward normal points along the ray) beyond the critical angle:
+        // everything is reflected.
+        let steep = Vec3::new(0.8, 0.0, 0.6).normalize(); // 53° from the normal
+        let c = glass(1.5).shade(steep, Vec3::Z, 1.0, env);
+        assert!(c.abs_diff_eq(env(reflect(steep, Vec3::Z)), 1e-6), "{c}");
+        // A zero or NaN normal faces the eye.
+        for bad in [Vec3::ZERO, Vec3::NAN] {
+            assert!(glass(1.5).shade(i, bad, 1.0, env).is_finite());
+        }
     }
 }

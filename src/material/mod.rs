@@ -2,19 +2,31 @@
 //! cubemap.
 //!
 //! For each fragment the shader builds the view ray `I` from the camera, reflects it about the
-//! surface normal (`R = I − 2(N·I)N`) and refracts it per colour channel with Snell's law
-//! (`η = n₁/n₂`, channel indices from the Abbe number, see [`optics::dispersed_ior`]). The
+//! surface normal (`R = I − 2(N·I)N`) and refracts it with Snell's law (`η = n₁/n₂`). The
 //! reflected and refracted rays look up the cubemap *from the probe's centre* (the classic
-//! environment-map assumption: everything captured is infinitely far away). The two are
-//! weighted by the Fresnel reflectance `F` (exact dielectric by default), raised by the
-//! material's mirror `reflectance` `ρ`: `F' = ρ + (1 − ρ)F`, colour
-//! `tint · (F'·env(R) + (1 − F')·env(T))`, finally mixed with an unlit `base_color`.
-//! Back faces (the camera inside the object) swap the indices, so rays leaving the denser
-//! medium undergo total internal reflection (`F = 1`). Only the entering interface is modelled;
-//! the exit interface is a later technique (double refraction).
+//! environment-map assumption: everything captured is far away compared with the object).
 //!
-//! Every formula has a CPU twin in [`optics`](crate::optics), which the tests use to predict
-//! pixels.
+//! - **Fresnel.** Reflection is weighted by `F` and refraction by `1 − F`, so no energy is
+//!   created: exact unpolarised dielectric Fresnel by default (Born & Wolf §1.5.2), Schlick's
+//!   approximation (Schlick 1994), or the seed report's `1 − N·V`. The mirror `reflectance`
+//!   `ρ` raises it: `F' = ρ + (1 − ρ)F` (`ρ = 1` is a perfect mirror).
+//! - **Total internal reflection.** Back faces (the eye inside the object) swap the indices;
+//!   beyond the critical angle `arcsin(1/n)` everything is reflected.
+//! - **Dispersion.** With a finite Abbe number `V_d`, the index follows the Cauchy fit
+//!   `n(λ) = A + B/λ²` through `n_d` with `n_F − n_C = (n_d − 1)/V_d`
+//!   ([`optics::dispersed_ior`]); the refracted ray is traced per colour channel
+//!   ([`optics::CHANNEL_WAVELENGTHS`]) or at `N` wavelengths weighted to RGB by the CIE colour
+//!   matching functions ([`optics::spectral_samples`]).
+//! - **Absorption.** Beer–Lambert, parameterised as glTF's `KHR_materials_volume`: light keeps
+//!   `attenuation_color` after `attenuation_distance`. The path through the object is
+//!   `thickness · cos θt` for an entering ray (exact for a sphere of diameter `thickness`), and
+//!   the eye distance when the eye is inside.
+//! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·env(T)), base_color, base_color_mix)`.
+//!
+//! Only the entering interface is modelled; the exit interface (double refraction) is a later
+//! technique. Every formula has a CPU twin in [`optics`](crate::optics)
+//! ([`optics::SurfaceOptics::shade`] is the whole fragment shader), which the tests use to
+//! predict pixels.
 //!
 //! ## Which cubemap a material samples
 //! The plugin binds [`RefractiveMaterial::environment`] automatically: an entity with
@@ -38,7 +50,7 @@ use bevy::render::render_resource::{
 use bevy::render::texture::GpuImage;
 use bevy::shader::ShaderRef;
 
-use crate::optics::{self, FresnelModel};
+use crate::optics::{self, DispersionSampling, FresnelModel, SurfaceOptics, MAX_SPECTRAL_SAMPLES};
 use crate::probe::ProbeCubemap;
 
 /// A surface that reflects and refracts the cubemap of a [`ReflectionProbe`](crate::ReflectionProbe).
@@ -78,13 +90,26 @@ pub struct RefractiveMaterial {
     /// mirror, 0 a bare dielectric. Range `[0, 1]`.
     pub reflectance: f32,
     /// Index of refraction `n_d` (at 587.6 nm). 1 is air: no bending, no Fresnel reflection.
-    /// Range `[1, 4]`; values below 1 (< 1 would need a denser outside medium) are clamped.
+    /// Range `[1, 4]`: values below 1 (which would need a denser outside medium), zero,
+    /// negative or NaN values become 1, values above 4 become 4.
     pub ior: f32,
     /// Abbe number `V_d = (n_d − 1)/(n_F − n_C)`: lower means more dispersion (diamond 55,
-    /// crown glass 64, flint glass 30). `f32::INFINITY` turns dispersion off. Range `>= 1`.
+    /// crown glass 64, flint glass 30). `f32::INFINITY` turns dispersion off. Range `>= 1`:
+    /// zero, negative or NaN values turn dispersion off, values in `(0, 1)` become 1.
     pub abbe: f32,
+    /// How dispersion is sampled (ignored when `abbe` is infinite).
+    pub dispersion: DispersionSampling,
     /// Which Fresnel formula weights reflection against refraction.
     pub fresnel: FresnelModel,
+    /// Colour that light keeps after travelling `attenuation_distance` inside (linear, each
+    /// channel in `(0, 1]`; white: no absorption).
+    pub attenuation_color: Color,
+    /// Distance after which light keeps `attenuation_color`, in world units (`> 0`;
+    /// `f32::INFINITY`: no absorption).
+    pub attenuation_distance: f32,
+    /// Path length through the object at normal incidence, in world units (`>= 0`); for a
+    /// sphere, its diameter. Only used for absorption.
+    pub thickness: f32,
     /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
     #[texture(1, dimension = "cube")]
     #[sampler(2)]
@@ -107,7 +132,11 @@ impl RefractiveMaterial {
             reflectance: 1.0,
             ior: 1.0,
             abbe: f32::INFINITY,
+            dispersion: DispersionSampling::PerChannel,
             fresnel: FresnelModel::Exact,
+            attenuation_color: Color::WHITE,
+            attenuation_distance: f32::INFINITY,
+            thickness: 1.0,
             environment: None,
         }
     }
@@ -125,13 +154,6 @@ impl RefractiveMaterial {
     /// Diamond: `n_d = 2.4175`, `V_d = 55.4`.
     pub fn diamond() -> Self {
         Self { ior: 2.4175, abbe: 55.4, ..Self::glass() }
-    }
-
-    /// Index of refraction of the red, green and blue channels
-    /// ([`optics::CHANNEL_WAVELENGTHS`]), after sanitising.
-    pub fn channel_iors(&self) -> [f32; 3] {
-        let m = self.sanitized().0;
-        optics::CHANNEL_WAVELENGTHS.map(|l| optics::dispersed_ior(m.ior, m.abbe, l))
     }
 
     /// The material with every value inside its documented range, and a message for each
@@ -153,15 +175,67 @@ impl RefractiveMaterial {
         fix("reflectance", &mut m.reflectance, (0.0..=1.0).contains(&r), if r > 1.0 { 1.0 } else { 0.0 });
         let mix = m.base_color_mix;
         fix("base_color_mix", &mut m.base_color_mix, (0.0..=1.0).contains(&mix), if mix > 1.0 { 1.0 } else { 0.0 });
-        for (name, color) in [("tint", &mut m.tint), ("base_color", &mut m.base_color)] {
+        let d = m.attenuation_distance;
+        fix("attenuation_distance", &mut m.attenuation_distance, d > 0.0, f32::INFINITY);
+        let t = m.thickness;
+        fix("thickness", &mut m.thickness, t.is_finite() && t >= 0.0, 1.0);
+        if let DispersionSampling::Spectral(n) = m.dispersion
+            && !(2..=MAX_SPECTRAL_SAMPLES as u32).contains(&n)
+        {
+            let clamped = n.clamp(2, MAX_SPECTRAL_SAMPLES as u32);
+            problems.push(format!("dispersion Spectral({n}) is out of range 2..=9; using {clamped}"));
+            m.dispersion = DispersionSampling::Spectral(clamped);
+        }
+        for (name, color, max) in [
+            ("tint", &mut m.tint, f32::INFINITY),
+            ("base_color", &mut m.base_color, f32::INFINITY),
+            ("attenuation_color", &mut m.attenuation_color, 1.0),
+        ] {
             let c = color.to_linear();
-            let finite = [c.red, c.green, c.blue].iter().all(|v| v.is_finite() && *v >= 0.0);
-            if !finite {
-                problems.push(format!("{name} {c:?} is not a finite non-negative colour; using white"));
+            let ok = [c.red, c.green, c.blue].iter().all(|v| v.is_finite() && *v >= 0.0 && *v <= max);
+            if !ok {
+                problems.push(format!("{name} {c:?} is not a valid linear colour; using white"));
                 *color = Color::WHITE;
             }
         }
         (m, problems)
+    }
+
+    /// The optical parameters the shader receives, after sanitising; its
+    /// [`shade`](SurfaceOptics::shade) predicts what the material shows.
+    pub fn optics(&self) -> SurfaceOptics {
+        let m = self.sanitized().0;
+        let samples = if !m.abbe.is_finite() {
+            vec![(Vec3::ONE, m.ior)]
+        } else {
+            match m.dispersion {
+                DispersionSampling::PerChannel => [Vec3::X, Vec3::Y, Vec3::Z]
+                    .into_iter()
+                    .zip(optics::CHANNEL_WAVELENGTHS)
+                    .map(|(w, l)| (w, optics::dispersed_ior(m.ior, m.abbe, l)))
+                    .collect(),
+                DispersionSampling::Spectral(n) => optics::spectral_samples(n as usize)
+                    .into_iter()
+                    .map(|(l, w)| (w, optics::dispersed_ior(m.ior, m.abbe, l)))
+                    .collect(),
+            }
+        };
+        let keep = m.attenuation_color.to_linear().to_vec3().max(Vec3::splat(1e-6));
+        let absorption = if m.attenuation_distance.is_finite() {
+            -Vec3::new(keep.x.ln(), keep.y.ln(), keep.z.ln()) / m.attenuation_distance
+        } else {
+            Vec3::ZERO
+        };
+        SurfaceOptics {
+            tint: m.tint.to_linear().to_vec3(),
+            base_color: m.base_color.to_linear().to_vec3(),
+            base_color_mix: m.base_color_mix,
+            reflectance: m.reflectance,
+            fresnel: m.fresnel,
+            samples,
+            absorption,
+            thickness: m.thickness,
+        }
     }
 }
 
@@ -172,29 +246,38 @@ pub struct RefractiveMaterialUniform {
     pub base_color: Vec4,
     /// Linear tint.
     pub tint: Vec4,
-    /// Indices of refraction for red, green, blue; `w` = `n_d`.
-    pub iors: Vec4,
+    /// `xyz`: absorption coefficient per unit length; `w`: thickness.
+    pub absorption: Vec4,
     /// Mirror reflectance.
     pub reflectance: f32,
     /// Base colour blend.
     pub base_color_mix: f32,
     /// [`FresnelModel::shader_index`].
     pub fresnel_model: u32,
+    /// Wavelength samples in use.
+    pub sample_count: u32,
+    /// Per sample: `xyz` RGB weight, `w` index of refraction.
+    pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
     /// Bit 0: an environment cubemap is bound.
     pub flags: u32,
 }
 
 impl AsBindGroupShaderType<RefractiveMaterialUniform> for RefractiveMaterial {
     fn as_bind_group_shader_type(&self, _: &RenderAssets<GpuImage>) -> RefractiveMaterialUniform {
-        let (m, _) = self.sanitized();
-        let [r, g, b] = m.channel_iors();
+        let o = self.optics();
+        let mut samples = [Vec4::ZERO; MAX_SPECTRAL_SAMPLES];
+        for (slot, (weight, ior)) in samples.iter_mut().zip(&o.samples) {
+            *slot = weight.extend(*ior);
+        }
         RefractiveMaterialUniform {
-            base_color: m.base_color.to_linear().to_vec4(),
-            tint: m.tint.to_linear().to_vec4(),
-            iors: Vec4::new(r, g, b, m.ior),
-            reflectance: m.reflectance,
-            base_color_mix: m.base_color_mix,
-            fresnel_model: m.fresnel.shader_index(),
+            base_color: o.base_color.extend(1.0),
+            tint: o.tint.extend(1.0),
+            absorption: o.absorption.extend(o.thickness),
+            reflectance: o.reflectance,
+            base_color_mix: o.base_color_mix,
+            fresnel_model: o.fresnel.shader_index(),
+            sample_count: o.samples.len() as u32,
+            samples,
             flags: self.environment.is_some() as u32,
         }
     }
@@ -255,17 +338,25 @@ impl Plugin for RefractiveMaterialPlugin {
     }
 }
 
-/// Warns once per added or changed material about values outside their ranges.
+/// Warns once per added or changed material about values outside their ranges, naming the
+/// material and the entities that use it.
 fn report_bad_materials(
     mut events: MessageReader<AssetEvent<RefractiveMaterial>>,
     materials: Res<Assets<RefractiveMaterial>>,
+    users: Query<(Entity, &MeshMaterial3d<RefractiveMaterial>)>,
 ) {
     for event in events.read() {
         if let AssetEvent::Added { id } | AssetEvent::Modified { id } = event
             && let Some(material) = materials.get(*id)
         {
-            for problem in material.sanitized().1 {
-                warn!("RefractiveMaterial {id}: {problem}");
+            let problems = material.sanitized().1;
+            if problems.is_empty() {
+                continue;
+            }
+            let entities: Vec<String> =
+                users.iter().filter(|(_, m)| m.id() == *id).map(|(e, _)| e.to_string()).collect();
+            for problem in problems {
+                warn!("RefractiveMaterial {id} (entities [{}]): {problem}", entities.join(", "));
             }
         }
     }

@@ -1,17 +1,23 @@
 // RefractiveMaterial: reflection and single-interface refraction from a probe cubemap.
-// Every function here has a CPU twin in src/optics.rs; keep them in step.
+// `fragment` is `optics::SurfaceOptics::shade` on the GPU, and each helper has a CPU twin in
+// src/optics.rs; keep them in step.
 
 #import bevy_pbr::forward_io::VertexOutput
 #import bevy_pbr::mesh_view_bindings::view
 
+const MAX_SAMPLES: u32 = 9u;
+
 struct RefractiveMaterial {
     base_color: vec4<f32>,
     tint: vec4<f32>,
-    // Indices of refraction of the red, green and blue channels; w = n_d.
-    iors: vec4<f32>,
+    // xyz: absorption coefficient per unit length; w: thickness at normal incidence.
+    absorption: vec4<f32>,
     reflectance: f32,
     base_color_mix: f32,
     fresnel_model: u32,
+    sample_count: u32,
+    // Per wavelength sample: xyz = RGB weight, w = index of refraction.
+    samples: array<vec4<f32>, 9>,
     flags: u32,
 }
 
@@ -74,18 +80,21 @@ fn fresnel(cos_i: f32, n_i: f32, n_t: f32) -> f32 {
     return 1.0 - c;
 }
 
+// optics::SurfaceOptics::shade
 @fragment
 fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
-    let incident = normalize(in.world_position.xyz - view.world_position);
-    // A zero-length or NaN normal (bad mesh data) is treated as facing the viewer.
+    let to_surface = in.world_position.xyz - view.world_position;
+    let eye_distance = length(to_surface);
+    let incident = to_surface / max(eye_distance, 1e-20);
+    // A zero-length or non-finite normal (bad mesh data) counts as facing the eye.
     var n = in.world_normal;
     let len2 = dot(n, n);
-    if !(len2 > 1e-12) || !(len2 < 1e30) {
-        n = -incident;
-    } else {
+    if len2 > 1e-12 && len2 < 1e30 {
         n = n * inverseSqrt(len2);
+    } else {
+        n = -incident;
     }
-    // Seen from behind the surface (a back face, the camera inside): inside the medium.
+    // Seen from behind the surface (a back face: the eye is inside the medium).
     let inside = dot(n, incident) > 0.0;
     if inside {
         n = -n;
@@ -93,29 +102,36 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     let cos_i = clamp(-dot(n, incident), 0.0, 1.0);
     let reflected = sample_environment(reflect(incident, n));
 
-    var f = vec3(1.0);
+    var reflect_weight = vec3(0.0);
     var refracted = vec3(0.0);
-    if material.reflectance < 1.0 {
-        let same_ior = material.iors.x == material.iors.y && material.iors.y == material.iors.z;
-        var transmitted_rgb = vec3(0.0);
-        for (var c = 0; c < 3; c++) {
-            let n_mat = material.iors[c];
-            let n_i = select(1.0, n_mat, inside);
-            let n_t = select(n_mat, 1.0, inside);
-            let fc = fresnel(cos_i, n_i, n_t);
-            f[c] = material.reflectance + (1.0 - material.reflectance) * fc;
+    if material.reflectance >= 1.0 {
+        reflect_weight = vec3(1.0);
+    } else {
+        for (var i = 0u; i < min(material.sample_count, MAX_SAMPLES); i++) {
+            let weight = material.samples[i].xyz;
+            let ior = material.samples[i].w;
+            let n_i = select(1.0, ior, inside);
+            let n_t = select(ior, 1.0, inside);
             // WGSL refract returns the zero vector on total internal reflection.
             let t = refract(incident, n, n_i / n_t);
-            if dot(t, t) > 0.0 && fc < 1.0 {
-                if c == 0 || !same_ior {
-                    transmitted_rgb = sample_environment(t);
-                }
-                refracted[c] = transmitted_rgb[c];
+            if dot(t, t) == 0.0 {
+                reflect_weight += weight;
+                continue;
             }
+            let f = material.reflectance + (1.0 - material.reflectance) * fresnel(cos_i, n_i, n_t);
+            reflect_weight += weight * f;
+            var light = sample_environment(t);
+            if !inside {
+                let cos_t = max(-dot(n, t), 0.0);
+                light *= exp(-material.absorption.xyz * material.absorption.w * cos_t);
+            }
+            refracted += weight * (1.0 - f) * light;
         }
     }
 
-    let optics = material.tint.rgb * (f * reflected + (1.0 - f) * refracted);
-    let color = mix(optics, material.base_color.rgb, material.base_color_mix);
-    return vec4(color, 1.0);
+    var color = material.tint.rgb * (reflect_weight * reflected + refracted);
+    if inside {
+        color *= exp(-material.absorption.xyz * eye_distance);
+    }
+    return vec4(mix(color, material.base_color.rgb, material.base_color_mix), 1.0);
 }

@@ -103,32 +103,64 @@ pub fn near(got: Vec3, want: Vec3, tol: f32) -> bool {
     (got - want).abs().max_element() <= tol
 }
 
-/// Compares predicted colours with an image on every pixel whose prediction is robust (the
-/// pixel and its 8 neighbours agree); returns (robust pixels compared, mismatches).
+/// How far (in pixels) the render may be displaced from the prediction: the cubemap's
+/// bilinear filtering blurs edges by about one texel (up to 1.5 main-view pixels in these
+/// scenes), and the meshes are polygons, not ideal shapes.
+pub const ROBUST_RADIUS: i32 = 2;
+
+/// The per-channel range of the predictions within [`ROBUST_RADIUS`] of `(x, y)`, or `None`
+/// where any of them is unpredicted.
+pub fn envelope(predict: &impl Fn(u32, u32) -> Option<Vec3>, x: u32, y: u32) -> Option<(Vec3, Vec3)> {
+    envelope_within(predict, x, y, ROBUST_RADIUS)
+}
+
+/// [`envelope`] over a radius of `k` pixels.
+pub fn envelope_within(
+    predict: &impl Fn(u32, u32) -> Option<Vec3>,
+    x: u32,
+    y: u32,
+    k: i32,
+) -> Option<(Vec3, Vec3)> {
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for dy in -k..=k {
+        for dx in -k..=k {
+            let p = predict((x as i32 + dx) as u32, (y as i32 + dy) as u32)?;
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    Some((lo, hi))
+}
+
+/// Compares an image with predicted colours, allowing for a displacement of up to
+/// [`ROBUST_RADIUS`] pixels: a pixel matches if each channel lies within `tol` of the range of
+/// the predictions around it. Flat regions are held to `tol`; edges and gradients may shift by
+/// two pixels, no more. Returns (pixels compared, mismatches as (x, y, got, prediction)).
 pub fn compare_robust(
     image: &LinearImage,
     predict: impl Fn(u32, u32) -> Option<Vec3>,
     tol: f32,
 ) -> (usize, Vec<(u32, u32, Vec3, Vec3)>) {
-    let (w, h) = (image.width, image.height);
+    compare_within(image, predict, tol, ROBUST_RADIUS)
+}
+
+/// [`compare_robust`] allowing a displacement of `radius` pixels.
+pub fn compare_within(
+    image: &LinearImage,
+    predict: impl Fn(u32, u32) -> Option<Vec3>,
+    tol: f32,
+    radius: i32,
+) -> (usize, Vec<(u32, u32, Vec3, Vec3)>) {
+    let k = ROBUST_RADIUS as u32;
     let mut compared = 0;
     let mut bad = Vec::new();
-    for y in 1..h - 1 {
-        for x in 1..w - 1 {
-            let Some(want) = predict(x, y) else { continue };
-            let robust = (-1i32..=1).all(|dy| {
-                (-1i32..=1).all(|dx| {
-                    predict((x as i32 + dx) as u32, (y as i32 + dy) as u32)
-                        .is_some_and(|p| near(p, want, 1e-6))
-                })
-            });
-            if !robust {
-                continue;
-            }
+    for y in k..image.height - k {
+        for x in k..image.width - k {
+            let Some((lo, hi)) = envelope_within(&predict, x, y, radius) else { continue };
             compared += 1;
             let got = rgb(image.get(x, y));
-            if !near(got, want, tol) {
-                bad.push((x, y, got, want));
+            if got.cmplt(lo - tol).any() || got.cmpgt(hi + tol).any() {
+                bad.push((x, y, got, predict(x, y).unwrap()));
             }
         }
     }
@@ -149,4 +181,169 @@ pub fn warm_up(r: &mut HeadlessRenderer) {
     set_probe_updates(r, ProbeUpdate::Paused);
     r.settle(20);
     set_probe_updates(r, ProbeUpdate::EveryFrame);
+}
+
+/// Axis-aligned unlit rectangles on the plane `z = -distance`, facing the scene, and the sky
+/// (the clear colour) everywhere else: an environment whose radiance in any direction is
+/// known exactly.
+pub struct Backdrop {
+    pub distance: f32,
+    /// `(min_xy, max_xy, colour)`.
+    pub rects: Vec<(Vec2, Vec2, Vec3)>,
+    pub sky: Vec3,
+}
+
+impl Backdrop {
+    /// Four quadrants of distinct colours, each `half` wide.
+    pub fn quadrants(distance: f32, half: f32) -> Self {
+        Self {
+            distance,
+            rects: vec![
+                (Vec2::new(-half, 0.0), Vec2::new(0.0, half), Vec3::new(0.9, 0.1, 0.1)),
+                (Vec2::new(0.0, 0.0), Vec2::new(half, half), Vec3::new(0.1, 0.8, 0.2)),
+                (Vec2::new(-half, -half), Vec2::new(0.0, 0.0), Vec3::new(0.1, 0.2, 0.9)),
+                (Vec2::new(0.0, -half), Vec2::new(half, 0.0), Vec3::new(0.9, 0.8, 0.1)),
+            ],
+            sky: SKY,
+        }
+    }
+
+    /// Spawns the rectangles and sets the clear colour to the sky.
+    pub fn spawn(&self, r: &mut HeadlessRenderer) {
+        r.world_mut().insert_resource(ClearColor(Color::linear_rgb(self.sky.x, self.sky.y, self.sky.z)));
+        for (min, max, color) in &self.rects {
+            let size = *max - *min;
+            let center = (*min + *max) / 2.0;
+            let m = mesh(r, Rectangle::new(size.x, size.y));
+            let c = unlit(r, *color);
+            r.world_mut().spawn((m, c, Transform::from_xyz(center.x, center.y, -self.distance)));
+        }
+    }
+
+    /// Radiance seen from `origin` in direction `dir`.
+    pub fn radiance(&self, origin: Vec3, dir: Vec3) -> Vec3 {
+        if dir.z < 0.0 {
+            let t = (-self.distance - origin.z) / dir.z;
+            if t > 0.0 {
+                let p = (origin + dir * t).truncate();
+                for (min, max, color) in &self.rects {
+                    if p.cmpge(*min).all() && p.cmple(*max).all() {
+                        return *color;
+                    }
+                }
+            }
+        }
+        self.sky
+    }
+}
+
+/// Counts texels with a NaN/infinite channel, and texels that are exactly black.
+pub fn bad_texels(image: &LinearImage) -> (usize, usize) {
+    let black = image.pixels.iter().filter(|p| p.truncate() == Vec3::ZERO).count();
+    (image.non_finite_count(), black)
+}
+
+/// Predicts the main view of a scene with one refractive sphere (with its own probe at its
+/// centre) in front of a backdrop: the material's CPU shading model with the environment as
+/// the probe sees it, and the backdrop seen directly elsewhere.
+pub fn predict_sphere(
+    backdrop: &Backdrop,
+    optics: &bevy_prism::optics::SurfaceOptics,
+    camera: &Transform,
+    center: Vec3,
+    radius: f32,
+) -> impl Fn(u32, u32) -> Option<Vec3> {
+    predict_sphere_in(move |o, d| backdrop.radiance(o, d), optics, camera, center, radius)
+}
+
+/// [`predict_sphere`] for any environment, given as radiance from a point in a direction.
+pub fn predict_sphere_in(
+    radiance: impl Fn(Vec3, Vec3) -> Vec3,
+    optics: &bevy_prism::optics::SurfaceOptics,
+    camera: &Transform,
+    center: Vec3,
+    radius: f32,
+) -> impl Fn(u32, u32) -> Option<Vec3> {
+    let eye = camera.translation;
+    move |x, y| {
+        let dir = pixel_ray(camera, x, y, VIEW);
+        Some(match hit_sphere(eye, dir, center, radius) {
+            Some(t) => {
+                let p = eye + dir * t;
+                optics.shade(dir, p - center, t, |d| radiance(center, d))
+            }
+            None => radiance(eye, dir),
+        })
+    }
+}
+
+/// Spawns a sphere with `material` and its own probe (resolution `probe`) at `center`.
+pub fn spawn_refractive_sphere(
+    r: &mut HeadlessRenderer,
+    center: Vec3,
+    radius: f32,
+    material: RefractiveMaterial,
+    probe: u32,
+) -> Entity {
+    let m = mesh(r, sphere(radius));
+    let mat = refractive(r, material);
+    r.world_mut()
+        .spawn((m, mat, ReflectionProbe { resolution: probe, ..default() }, Transform::from_translation(center)))
+        .id()
+}
+
+/// Asserts that at most `percent` % of the robust pixels differ from the prediction, and that
+/// there were enough of them.
+#[track_caller]
+pub fn assert_matches(image: &LinearImage, predict: impl Fn(u32, u32) -> Option<Vec3>, tol: f32, percent: f32) {
+    let (compared, bad) = compare_robust(image, predict, tol);
+    assert!(compared > (image.width * image.height / 2) as usize, "too few robust pixels: {compared}");
+    assert!(
+        (bad.len() as f32) <= compared as f32 * percent / 100.0,
+        "{} of {compared} pixels differ from the prediction by more than {tol}, e.g. {:?}",
+        bad.len(),
+        &bad[..bad.len().min(6)]
+    );
+}
+
+/// Saves `image` as `$PRISM_TEST_DUMP/<name>.png` when that variable is set (for looking at
+/// what a failing test rendered).
+pub fn dump(name: &str, image: &LinearImage) {
+    if let Some(dir) = std::env::var_os("PRISM_TEST_DUMP") {
+        let path = std::path::Path::new(&dir).join(format!("{name}.png"));
+        image.save_png(&path).unwrap();
+    }
+}
+
+/// [`assert_matches`], and a check that the render shows the effect under test: on the
+/// pixels where `without` (the prediction without the effect) lies outside the 1-pixel
+/// envelope of `predict` by more than `tol`, the render must lie inside that envelope on at
+/// least 90 % of them, and there must be at least `min_sensitive` such pixels. A render that
+/// ignored the effect would fail.
+#[track_caller]
+pub fn assert_matches_effect(
+    image: &LinearImage,
+    predict: impl Fn(u32, u32) -> Option<Vec3>,
+    without: impl Fn(u32, u32) -> Option<Vec3>,
+    tol: f32,
+    percent: f32,
+    min_sensitive: usize,
+) {
+    assert_matches(image, &predict, tol, percent);
+    let k = ROBUST_RADIUS as u32;
+    let (mut n, mut wrong) = (0, 0);
+    for y in k..image.height - k {
+        for x in k..image.width - k {
+            let (Some((lo, hi)), Some(alt)) = (envelope_within(&predict, x, y, 1), without(x, y)) else {
+                continue;
+            };
+            if alt.cmplt(lo - tol).any() || alt.cmpgt(hi + tol).any() {
+                n += 1;
+                let got = rgb(image.get(x, y));
+                wrong += (got.cmplt(lo - tol).any() || got.cmpgt(hi + tol).any()) as usize;
+            }
+        }
+    }
+    assert!(n >= min_sensitive, "only {n} pixels show the effect");
+    assert!(wrong * 10 <= n, "{wrong} of the {n} pixels that show the effect are wrong");
 }

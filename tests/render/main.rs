@@ -6,3 +6,5 @@
 mod common;
 mod probe_capture;
 mod probe_lifecycle;
+mod refraction;
+mod stability;

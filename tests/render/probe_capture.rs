@@ -58,19 +58,19 @@ fn mirror_sphere_reflects_red_cube() {
         Some(if hit_box(Vec3::ZERO, reflected, cube_center, half) { RED } else { SKY })
     };
     let (compared, bad) = compare_robust(&view, &predict, 0.05);
-    let predicted_red = (0..VIEW * VIEW)
-        .filter(|i| predict(i % VIEW, i / VIEW) == Some(RED))
-        .count();
-    let bad_red = bad.iter().filter(|(.., want)| *want == RED).count();
-    assert!(compared > (VIEW * VIEW * 8 / 10) as usize, "too few robust pixels: {compared}");
-    assert!(predicted_red >= 30, "the scene should show a large reflection ({predicted_red} px)");
+    assert!(compared > (VIEW * VIEW * 8 / 10) as usize, "too few pixels compared: {compared}");
     // The sphere's polygonal silhouette and interpolated normals allow a few stray pixels.
-    assert!(
-        bad.len() * 100 <= compared && bad_red * 5 <= predicted_red,
-        "{} of {compared} pixels ({bad_red} of {predicted_red} predicted red) differ, e.g. {:?}",
-        bad.len(),
-        &bad[..bad.len().min(5)]
-    );
+    assert!(bad.len() * 100 <= compared, "{} of {compared} pixels differ, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    // The core of the reflection (red all around, whatever a 2-pixel shift) must be red.
+    let core: Vec<(u32, u32)> = (0..VIEW * VIEW)
+        .map(|i| (i % VIEW, i / VIEW))
+        .filter(|&(x, y)| x >= 2 && y >= 2 && x < VIEW - 2 && y < VIEW - 2)
+        .filter(|&(x, y)| envelope(&predict, x, y) == Some((RED, RED)))
+        .collect();
+    assert!(core.len() >= 3, "the scene should show a large reflection ({} core pixels)", core.len());
+    for &(x, y) in &core {
+        assert!(near(rgb(view.get(x, y)), RED, 0.05), "({x}, {y}) should reflect the cube: {}", view.get(x, y));
+    }
 }
 
 /// Six coloured boxes on ±X ±Y ±Z and two markers per face (one towards the face's "up", one
@@ -248,4 +248,101 @@ fn facing_mirrors_bounce_one_level_per_frame() {
         let got = swapped.read_main_view().unwrap();
         assert!(got == *expected, "frame {}: spawn order changed the image", t + 1);
     }
+}
+
+/// The scene camera's `Skybox` shows in the captures, at Bevy's brightness × exposure, on the
+/// same faces Bevy's own skybox shader samples: a skybox with one colour per face puts each
+/// colour on the probe face of the same index.
+#[test]
+fn scene_skybox_shows_in_captures() {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::camera::Exposure;
+    use bevy::core_pipeline::Skybox;
+    use bevy::render::render_resource::{
+        Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
+    };
+    let colors: [[u8; 4]; 6] = [
+        [255, 0, 0, 255],
+        [0, 255, 0, 255],
+        [0, 0, 255, 255],
+        [255, 255, 0, 255],
+        [255, 0, 255, 255],
+        [0, 255, 255, 255],
+    ];
+    let data: Vec<u8> = colors.iter().flat_map(|c| c.repeat(4 * 4)).collect();
+    let mut sky = Image::new(
+        Extent3d { width: 4, height: 4, depth_or_array_layers: 6 },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8Unorm,
+        RenderAssetUsages::default(),
+    );
+    sky.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    let mut r = renderer();
+    let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
+    let probe = r.world_mut().spawn(ReflectionProbe { resolution: 32, ..default() }).id();
+    let camera = r.main_camera();
+    let brightness = 1000.0;
+    r.world_mut().spawn((
+        camera,
+        Skybox { image: Some(sky), brightness, ..default() },
+        Transform::from_xyz(0.0, 0.0, 5.0),
+    ));
+    warm_up(&mut r);
+    r.step(1);
+    let scale = brightness * Exposure::default().exposure();
+    for (face, c) in colors.iter().enumerate() {
+        let want = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) / 255.0 * scale;
+        let got = rgb(r.read_probe_face(probe, face).unwrap().mean_uv(0.3, 0.3, 0.7, 0.7));
+        assert!(near(got, want, 0.01), "face {face}: {got}, want {want}");
+    }
+}
+
+/// Two mirror spheres sharing one material and one probe elsewhere (`UseProbe`) both reflect
+/// that probe's view; the probe's `capture_layers` leave the spheres out of its captures while
+/// a box on both layers is seen by the probe and the camera.
+#[test]
+fn use_probe_shares_one_probe_between_objects() {
+    use bevy::camera::visibility::RenderLayers;
+    let mut r = renderer();
+    let (box_center, half) = (Vec3::new(0.0, 2.4, 0.5), 0.6);
+    let b = spawn_box(&mut r, box_center, 2.0 * half, RED);
+    r.world_mut().entity_mut(b).insert(RenderLayers::from_layers(&[0, 1]));
+    let probe = r
+        .world_mut()
+        .spawn((
+            ReflectionProbe { resolution: 64, capture_layers: Some(RenderLayers::layer(1)), ..default() },
+            Transform::IDENTITY,
+        ))
+        .id();
+    let sphere_mesh = mesh(&mut r, sphere(0.8));
+    let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+    let centers = [Vec3::new(-1.3, 0.0, 0.0), Vec3::new(1.3, 0.0, 0.0)];
+    for c in centers {
+        r.world_mut().spawn((sphere_mesh.clone(), mirror.clone(), UseProbe(probe), Transform::from_translation(c)));
+    }
+    let eye = Vec3::new(0.0, 0.0, 6.0);
+    let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(1);
+    let view = r.read_main_view().unwrap();
+    let predict = |x, y| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        if hit_box(eye, dir, box_center, half) {
+            return None; // the box itself, seen directly
+        }
+        for c in centers {
+            if let Some(t) = hit_sphere(eye, dir, c, 0.8) {
+                let reflected = optics::reflect(dir, (eye + dir * t - c).normalize());
+                return Some(if hit_box(Vec3::ZERO, reflected, box_center, half) { RED } else { SKY });
+            }
+        }
+        Some(SKY)
+    };
+    let (compared, bad) = compare_robust(&view, &predict, 0.05);
+    let predicted_red = (0..VIEW * VIEW).filter(|i| predict(i % VIEW, i / VIEW) == Some(RED)).count();
+    assert!(predicted_red >= 30, "{predicted_red}");
+    assert!(bad.len() * 100 <= compared, "{} of {compared} differ: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 1, "no material copies");
 }

@@ -1,0 +1,265 @@
+//! Where approximations break: IOR 1, grazing and normal incidence, total internal reflection
+//! with the eye inside, broken normals, extreme indices, bad values, feedback between
+//! refractive probes. Every readback is checked for NaN/Inf and unexpected black texels.
+
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy_prism::headless::{HeadlessRenderer, LinearImage};
+use bevy_prism::optics::{self, SurfaceOptics};
+use bevy_prism::prelude::*;
+
+use crate::common::*;
+
+fn settle(r: &mut HeadlessRenderer, name: &str) -> LinearImage {
+    r.settle(20);
+    r.step(2);
+    assert!(r.exit_requested().is_none(), "render error");
+    let view = r.read_main_view().unwrap();
+    dump(name, &view);
+    assert_eq!(bad_texels(&view), (0, 0), "NaN/Inf or black texels");
+    view
+}
+
+/// IOR 1 without dispersion or tint: the sphere is invisible, the image equals the scene
+/// without it on every pixel away from the backdrop's edges (which the cubemap's texels blur;
+/// the backdrop is far, so the probe's viewpoint, the sphere centre, adds little parallax).
+#[test]
+fn ior_one_is_invisible() {
+    let backdrop = Backdrop::quadrants(400.0, 1000.0);
+    let render = |with_sphere: bool| {
+        let mut r = renderer();
+        backdrop.spawn(&mut r);
+        if with_sphere {
+            let m = RefractiveMaterial { ior: 1.0, abbe: f32::INFINITY, ..RefractiveMaterial::glass() };
+            spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, m, 128);
+        }
+        spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
+        settle(&mut r, if with_sphere { "ior_one_with" } else { "ior_one_without" })
+    };
+    let (with, without) = (render(true), render(false));
+    let (compared, bad) = compare_robust(&with, |x, y| Some(rgb(without.get(x, y))), 0.02);
+    assert!(compared > with.pixels.len() * 3 / 4, "{compared} pixels compared");
+    assert!(bad.is_empty(), "{} pixels differ, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+}
+
+/// A glass pane seen head-on reflects exactly 4 % (exact Fresnel, n = 1.5) and transmits
+/// 96 %; seen at 89.9° from its normal it reflects almost everything. No NaN at either.
+#[test]
+fn normal_and_grazing_incidence() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let material = RefractiveMaterial { ior: 1.5, abbe: f32::INFINITY, ..RefractiveMaterial::glass() };
+    let optics = material.optics();
+    for (eye, label) in [
+        (Vec3::new(0.3, 0.2, 4.0), "normal"),
+        (Vec3::new(0.0, 4.0 * 89.9f32.to_radians().cos(), 4.0 * 89.9f32.to_radians().sin()), "grazing"),
+    ] {
+        let mut r = renderer();
+        backdrop.spawn(&mut r);
+        // A pane through the origin: in z = 0 (normal +Z) head-on, in y = 0 (normal +Y) grazing.
+        // Grazing: a larger pane, from behind the eye to short of the backdrop.
+        let (normal, half) = if label == "normal" { (Vec3::Z, 1.5) } else { (Vec3::Y, 5.0) };
+        let pane = Plane3d::new(normal, Vec2::splat(half));
+        let m = mesh(&mut r, pane);
+        let mat = refractive(&mut r, material.clone());
+        r.world_mut().spawn((m, mat, ReflectionProbe { resolution: 128, ..default() }, Transform::IDENTITY));
+        let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+        let view = settle(&mut r, label);
+        let predict = |x, y| {
+            let dir = pixel_ray(&camera, x, y, VIEW);
+            let t = -eye.dot(normal) / dir.dot(normal);
+            let p = eye + dir * t;
+            // Closer than the camera's near plane (0.1 in depth) the pane is clipped.
+            let depth = t * dir.dot(*camera.forward());
+            Some(if t > 0.0 && depth > 0.1 && p.abs().max_element() <= half {
+                optics.shade(dir, normal, t, |d| backdrop.radiance(Vec3::ZERO, d))
+            } else {
+                backdrop.radiance(eye, dir)
+            })
+        };
+        if label == "normal" {
+            // 0.03: the cubemap's bilinear filtering blurs the quadrant edges over one texel.
+            assert_matches(&view, predict, 0.03, 2.0);
+            // The centre pixel: 0.96 of what is behind, 0.04 of the sky behind the eye.
+            let centre = rgb(view.get(VIEW / 2, VIEW / 2));
+            let behind = backdrop.radiance(Vec3::ZERO, (Vec3::ZERO - eye).normalize());
+            let f = optics::fresnel_exact(1.0, 1.0, 1.5);
+            assert!((f - 0.04).abs() < 1e-6);
+            assert!(near(centre, (1.0 - f) * behind + f * SKY, 0.03), "centre {centre}");
+        } else {
+            // The pane is a sliver around the horizon row: compare the rows it covers.
+            let (compared, bad) = compare_robust(&view, predict, 0.03);
+            assert!(compared > 0 && bad.len() * 50 <= compared, "{label}: {} of {compared} differ: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+        }
+    }
+}
+
+/// The eye inside a glass sphere: rays hitting the surface beyond the critical angle (41.8°)
+/// are totally reflected; the others refract out. Both regions match the prediction.
+#[test]
+fn eye_inside_glass_sees_total_internal_reflection() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let material = RefractiveMaterial { ior: 1.5, abbe: f32::INFINITY, ..RefractiveMaterial::glass() };
+    let optics = material.optics();
+    let mut r = renderer();
+    backdrop.spawn(&mut r);
+    // Seen from inside, the reflections magnify the environment several times: a fine cubemap
+    // keeps its texel blur within the robust radius.
+    spawn_refractive_sphere(&mut r, Vec3::ZERO, 2.0, material, 512);
+    // 70 % of the radius off-centre, looking along the wall: the view straight ahead meets the
+    // glass at 44°, just beyond the critical angle; rays turned away from the wall meet it
+    // more steeply and leave, rays turned towards it are totally reflected.
+    let eye = Vec3::new(0.0, 0.0, 1.4);
+    let camera = spawn_camera(&mut r, eye, Vec3::new(-2.0, 0.0, 1.4));
+    let view = settle(&mut r, "inside");
+    let critical = optics::critical_angle(1.5, 1.0).unwrap();
+    let mut tir = 0;
+    let predict = |x, y| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        // From inside, the exit point: the far root of the ray-sphere equation.
+        let b = eye.dot(dir);
+        let t = -b + (b * b - eye.length_squared() + 4.0).sqrt();
+        let p = eye + dir * t;
+        Some(optics.shade(dir, p, t, |d| backdrop.radiance(Vec3::ZERO, d)))
+    };
+    for y in 0..VIEW {
+        for x in 0..VIEW {
+            let dir = pixel_ray(&camera, x, y, VIEW);
+            let b = eye.dot(dir);
+            let p = eye + dir * (-b + (b * b - eye.length_squared() + 4.0).sqrt());
+            tir += (dir.dot(p.normalize()).acos() > critical) as usize;
+        }
+    }
+    assert!(tir > (VIEW * VIEW / 10) as usize && tir < (VIEW * VIEW * 9 / 10) as usize, "{tir} TIR pixels");
+    // 5 %: near the critical angle the reflections magnify the backdrop's edges, and their
+    // texel blur, beyond the 2-pixel allowance.
+    assert_matches(&view, predict, 0.03, 5.0);
+}
+
+/// A mesh with zero-length and NaN normals renders finite colours: such texels shade as if
+/// the surface faced the eye (straight through, the sky reflected back).
+#[test]
+fn broken_normals_render_finite() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let material = RefractiveMaterial { ior: 1.5, abbe: f32::INFINITY, ..RefractiveMaterial::glass() };
+    let optics: SurfaceOptics = material.optics();
+    let mut r = renderer();
+    backdrop.spawn(&mut r);
+    let quad = |x0: f32, normal: [f32; 3]| {
+        let mut m = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default());
+        let p = [[x0, -1.0, 0.0], [x0 + 1.5, -1.0, 0.0], [x0 + 1.5, 1.0, 0.0], [x0, 1.0, 0.0]];
+        m.insert_attribute(Mesh::ATTRIBUTE_POSITION, p.to_vec());
+        m.insert_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal; 4]);
+        m.insert_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]));
+        m
+    };
+    let probe = r.world_mut().spawn((ReflectionProbe { resolution: 64, ..default() }, Transform::IDENTITY)).id();
+    for (x0, normal) in [(-1.6, [0.0, 0.0, 0.0]), (0.1, [f32::NAN, 0.0, f32::NAN])] {
+        let m = mesh(&mut r, quad(x0, normal));
+        let mat = refractive(&mut r, material.clone());
+        let e = r.world_mut().spawn((m, mat, Transform::IDENTITY)).id();
+        r.world_mut().entity_mut(probe).add_child(e);
+    }
+    let eye = Vec3::new(0.0, 0.0, 4.0);
+    let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+    let view = settle(&mut r, "normals");
+    let predict = |x, y| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        let p = eye + dir * (-eye.z / dir.z);
+        let on_quad = p.y.abs() <= 1.0 && ((-1.6..=-0.1).contains(&p.x) || (0.1..=1.6).contains(&p.x));
+        Some(if on_quad {
+            optics.shade(dir, Vec3::ZERO, 4.0, |d| backdrop.radiance(Vec3::ZERO, d))
+        } else {
+            backdrop.radiance(eye, dir)
+        })
+    };
+    assert_matches(&view, predict, 0.03, 1.0);
+}
+
+/// Indices just above 1 and far above glass, and an extreme Abbe number, render as predicted.
+#[test]
+fn extreme_indices_and_dispersion() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    for material in [
+        RefractiveMaterial { ior: 1.0001, abbe: f32::INFINITY, ..RefractiveMaterial::glass() },
+        RefractiveMaterial { ior: 3.0, abbe: f32::INFINITY, ..RefractiveMaterial::glass() },
+        RefractiveMaterial { ior: 1.5, abbe: 5.0, ..RefractiveMaterial::glass() },
+    ] {
+        let optics = material.optics();
+        let mut r = renderer();
+        backdrop.spawn(&mut r);
+        spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material.clone(), 128);
+        let camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
+        let view = settle(&mut r, &format!("extreme_{}", material.ior));
+        assert_matches(&view, predict_sphere(&backdrop, &optics, &camera, Vec3::ZERO, 1.0), 0.04, 2.5);
+    }
+}
+
+/// Out-of-range material values are reported naming the value and clamped; the scene renders
+/// finite colours.
+#[test]
+fn bad_material_values_are_clamped() {
+    let cases = [
+        (RefractiveMaterial { ior: -1.0, ..default() }, "ior -1"),
+        (RefractiveMaterial { ior: 0.0, ..default() }, "ior 0"),
+        (RefractiveMaterial { ior: f32::NAN, ..default() }, "ior NaN"),
+        (RefractiveMaterial { abbe: -3.0, ..default() }, "abbe -3"),
+        (RefractiveMaterial { abbe: 0.0, ..default() }, "abbe 0"),
+        (RefractiveMaterial { tint: Color::linear_rgb(f32::NAN, 0.0, 0.0), ..default() }, "tint"),
+        (RefractiveMaterial { reflectance: 2.0, ..default() }, "reflectance 2"),
+    ];
+    for (material, message) in &cases {
+        let (clean, problems) = material.sanitized();
+        assert!(problems.iter().any(|p| p.contains(message)), "{message}: {problems:?}");
+        assert!(clean.sanitized().1.is_empty(), "sanitising twice changes nothing");
+        let o = clean.optics();
+        assert!(o.samples.iter().all(|(w, n)| w.is_finite() && n.is_finite() && *n >= 1.0));
+        assert!(o.tint.is_finite());
+    }
+    let mut r = renderer();
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    backdrop.spawn(&mut r);
+    for (i, (material, _)) in cases.iter().enumerate() {
+        let x = i as f32 * 0.8 - 2.4;
+        spawn_refractive_sphere(&mut r, Vec3::new(x, 0.0, 0.0), 0.35, material.clone(), 16);
+    }
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 6.0), Vec3::ZERO);
+    settle(&mut r, "bad_materials");
+}
+
+/// Two refractive probes facing each other feed back through each other's cubemaps for 300
+/// frames: the image stays finite and bounded by the brightest radiance in the scene.
+#[test]
+fn facing_refractive_probes_stay_bounded() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let mut r = renderer();
+    backdrop.spawn(&mut r);
+    for x in [-0.6, 0.6] {
+        let m = RefractiveMaterial { reflectance: 0.3, ..RefractiveMaterial::glass() };
+        spawn_refractive_sphere(&mut r, Vec3::new(x, 0.0, 0.0), 0.5, m, 16);
+    }
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
+    r.settle(20);
+    let brightest = 0.9 + 1e-3;
+    let mut last = None;
+    for frame in 0..300 {
+        r.step(1);
+        if frame % 50 == 49 {
+            let view = r.read_main_view().unwrap();
+            assert_eq!(bad_texels(&view), (0, 0), "frame {frame}");
+            let max = view.pixels.iter().map(|p| p.truncate().max_element()).fold(0.0, f32::max);
+            assert!(max <= brightest, "frame {frame}: {max} exceeds the scene's radiance");
+            last = Some(view);
+        }
+    }
+    // Converged: the last two frames agree.
+    r.step(1);
+    let again = r.read_main_view().unwrap();
+    let drift = again
+        .pixels
+        .iter()
+        .zip(&last.unwrap().pixels)
+        .map(|(a, b)| (*a - *b).abs().max_element())
+        .fold(0.0, f32::max);
+    assert!(drift < 0.01, "still changing after 300 frames: {drift}");
+}
