@@ -346,3 +346,35 @@ fn use_probe_shares_one_probe_between_objects() {
     assert!(bad.len() * 100 <= compared, "{} of {compared} differ: {:?}", bad.len(), &bad[..bad.len().min(5)]);
     assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 1, "no material copies");
 }
+
+/// Lights light the captures: a matte white box facing a directional light that shines along
+/// the probe's view shows Lambert's `albedo · E / π` at the camera's exposure (Bevy's Burley
+/// diffuse equals Lambert at normal incidence; the dielectric specular is off with
+/// `reflectance: 0`).
+#[test]
+fn lights_light_the_captures() {
+    use bevy::camera::Exposure;
+    let mut r = renderer();
+    let albedo = Vec3::new(0.8, 0.5, 0.25);
+    let m = mesh(&mut r, Cuboid::from_length(1.0));
+    let material = r.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+        base_color: Color::linear_rgb(albedo.x, albedo.y, albedo.z),
+        perceptual_roughness: 1.0,
+        metallic: 0.0,
+        reflectance: 0.0,
+        ..default()
+    });
+    r.world_mut().spawn((m, MeshMaterial3d(material), Transform::from_xyz(3.0, 0.0, 0.0)));
+    let illuminance = 1000.0 * core::f32::consts::PI;
+    r.world_mut().spawn((
+        DirectionalLight { illuminance, shadow_maps_enabled: false, ..default() },
+        Transform::IDENTITY.looking_to(Vec3::X, Vec3::Y),
+    ));
+    let probe = r.world_mut().spawn(ReflectionProbe { resolution: 32, ..default() }).id();
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(1);
+    let want = albedo * illuminance / core::f32::consts::PI * Exposure::default().exposure();
+    let got = rgb(r.read_probe_face(probe, 0).unwrap().mean_uv(0.45, 0.45, 0.55, 0.55));
+    assert!(near(got, want, 0.01), "lit face {got}, Lambert predicts {want}");
+}
