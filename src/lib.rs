@@ -48,6 +48,9 @@
 //! 3. [`material`]: a [`RefractiveMaterial`] on the probe entity (or on its descendants, or on an
 //!    entity that names the probe with [`UseProbe`]) is bound to that cubemap.
 //!
+//! [`skybox`] turns equirectangular HDR images into cubemaps for Bevy's `Skybox` (and so for
+//! the probes' backgrounds).
+//!
 //! Because captures read cubemaps that are only written between the captures and the main
 //! views, every capture in frame *t* sees the other probes as they were at the end of frame
 //! *t − 1*, whatever the spawn or camera order, and the main view sees frame *t*.
@@ -56,6 +59,7 @@ pub mod headless;
 pub mod material;
 pub mod optics;
 pub mod probe;
+pub mod skybox;
 
 use bevy::prelude::*;
 
@@ -68,6 +72,7 @@ pub mod prelude {
     pub use crate::material::{RefractiveMaterial, UseProbe};
     pub use crate::optics::{DispersionSampling, FresnelModel};
     pub use crate::probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
+    pub use crate::skybox::EquirectSkybox;
     pub use crate::PrismPlugin;
 }
 
@@ -77,6 +82,10 @@ pub struct PrismPlugin;
 
 impl Plugin for PrismPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins((probe::ProbePlugin, material::RefractiveMaterialPlugin));
+        app.add_plugins((
+            probe::ProbePlugin,
+            material::RefractiveMaterialPlugin,
+            skybox::SkyboxPlugin,
+        ));
     }
 }

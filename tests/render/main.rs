@@ -7,4 +7,5 @@ mod common;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;
+mod skybox;
 mod stability;
