@@ -1,46 +1,21 @@
 //! A small built-in scene shared by the examples: a checker floor, coloured boxes, a mirror
 //! sphere and a glass sphere, each with its own probe.
 
-use bevy::asset::RenderAssetUsages;
-use bevy::image::{ImageSampler, ImageSamplerDescriptor, ImageFilterMode, ImageAddressMode};
+#[path = "../common/checker.rs"]
+mod checker;
+
 use bevy::prelude::*;
-use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy_prism::prelude::*;
 
 /// Background colour of the scene (linear).
 pub const SKY: Color = Color::linear_rgb(0.35, 0.55, 0.9);
-
-fn checker(images: &mut Assets<Image>) -> Handle<Image> {
-    let n = 8u32;
-    let mut data = Vec::with_capacity((n * n * 4) as usize);
-    for y in 0..n {
-        for x in 0..n {
-            let v = if (x + y) % 2 == 0 { 230 } else { 40 };
-            data.extend_from_slice(&[v, v, v, 255]);
-        }
-    }
-    let mut image = Image::new(
-        Extent3d { width: n, height: n, depth_or_array_layers: 1 },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba8UnormSrgb,
-        RenderAssetUsages::default(),
-    );
-    image.sampler = ImageSampler::Descriptor(ImageSamplerDescriptor {
-        mag_filter: ImageFilterMode::Nearest,
-        address_mode_u: ImageAddressMode::Repeat,
-        address_mode_v: ImageAddressMode::Repeat,
-        ..default()
-    });
-    images.add(image)
-}
 
 /// Spawns the scene (without a camera). `probe_resolution` is the face size of every probe;
 /// `probes` = false spawns the same objects with no probes (for baselines).
 pub fn spawn(world: &mut World, probe_resolution: u32, probes: bool) {
     world.insert_resource(ClearColor(SKY));
     world.insert_resource(GlobalAmbientLight::NONE);
-    let floor_tex = checker(&mut world.resource_mut::<Assets<Image>>());
+    let floor_tex = checker::checker(&mut world.resource_mut::<Assets<Image>>(), 230, 40);
     let (floor_mesh, sphere, cube) = {
         let mut meshes = world.resource_mut::<Assets<Mesh>>();
         (

@@ -7,5 +7,6 @@ mod common;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;
+mod showcase;
 mod skybox;
 mod stability;

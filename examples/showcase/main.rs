@@ -1,0 +1,204 @@
+//! The showcase: the seed report's scene with every feature of the crate.
+//!
+//! ```text
+//! cargo run --release --example showcase                     # a window
+//! cargo run --example showcase -- --headless --frames 8 --screenshot out.png [--sky sunset] [--size 512]
+//! ```
+//!
+//! Controls (window): WASD move, Q/E down/up, right mouse button + drag to look, scroll to zoom
+//! (field of view), 1–4 switch the sky, P toggles probes (paused/live), R pauses the rotation,
+//! F12 saves a screenshot to `screenshots/`.
+
+mod scene;
+
+use std::process::ExitCode;
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{save_to_disk, Screenshot};
+use bevy_prism::headless::HeadlessRenderer;
+use bevy_prism::prelude::*;
+
+const USAGE: &str = "usage: showcase [--headless --frames N --screenshot FILE.png] [--sky NAME] [--size PIXELS] [--resolution FACE_TEXELS]
+  skies: sky, sunset, studio, city";
+
+struct Args {
+    headless: bool,
+    frames: u32,
+    screenshot: Option<String>,
+    sky: String,
+    size: u32,
+    resolution: u32,
+}
+
+fn parse(args: impl Iterator<Item = String>) -> Result<Args, String> {
+    let mut a = Args { headless: false, frames: 8, screenshot: None, sky: "sky".into(), size: 512, resolution: 128 };
+    let mut it = args;
+    while let Some(flag) = it.next() {
+        if flag == "--headless" {
+            a.headless = true;
+            continue;
+        }
+        if flag == "--help" || flag == "-h" {
+            return Err(String::new());
+        }
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        let positive = || value.parse::<u32>().ok().filter(|v| *v > 0).ok_or_else(|| format!("{flag} must be a positive integer, got {value:?}"));
+        match flag.as_str() {
+            "--frames" => a.frames = positive()?,
+            "--size" => a.size = positive()?,
+            "--resolution" => a.resolution = positive()?,
+            "--screenshot" => a.screenshot = Some(value.clone()),
+            "--sky" if scene::SKIES.contains(&value.as_str()) => a.sky = value.clone(),
+            "--sky" => return Err(format!("unknown sky {value:?}")),
+            other => return Err(format!("unknown option {other:?}")),
+        }
+    }
+    if a.headless && a.screenshot.is_none() {
+        return Err("--headless needs --screenshot FILE.png".into());
+    }
+    Ok(a)
+}
+
+fn main() -> ExitCode {
+    let args = match parse(std::env::args().skip(1)) {
+        Ok(a) => a,
+        Err(e) => {
+            if !e.is_empty() {
+                eprintln!("error: {e}");
+            }
+            eprintln!("{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    if args.headless { headless(&args) } else { windowed(&args) }
+}
+
+fn headless(args: &Args) -> ExitCode {
+    let mut r = HeadlessRenderer::with_setup(args.size, args.size, scene::plugin);
+    scene::spawn(r.world_mut(), args.resolution);
+    let sky = r.world().resource::<AssetServer>().load(scene::sky_path(&args.sky));
+    let camera = r.main_camera();
+    r.world_mut().spawn((camera, EquirectSkybox::new(sky), scene::camera_start()));
+    r.settle(60);
+    r.step(args.frames);
+    let path = args.screenshot.as_deref().unwrap_or("showcase.png");
+    if let Some(exit) = r.exit_requested() {
+        eprintln!("rendering failed: {exit:?}");
+        return ExitCode::FAILURE;
+    }
+    match r.read_main_view().and_then(|image| image.save_png(path)) {
+        Ok(()) => {
+            println!("wrote {path} ({0}×{0}, sky {1}, adapter: {2})", args.size, args.sky, r.adapter_name());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The sky the camera shows, by index into [`scene::SKIES`].
+#[derive(Resource)]
+struct SkyChoice(usize);
+
+fn windowed(args: &Args) -> ExitCode {
+    let sky = scene::SKIES.iter().position(|s| *s == args.sky).unwrap_or(0);
+    let resolution = args.resolution;
+    let mut app = App::new();
+    app.add_plugins((
+        DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window { title: "bevy_prism showcase".into(), ..default() }),
+            ..default()
+        }),
+        PrismPlugin,
+        scene::plugin,
+    ))
+    .insert_resource(SkyChoice(sky))
+    .add_systems(Startup, move |world: &mut World| {
+        scene::spawn(world, resolution);
+        let sky = world.resource::<AssetServer>().load(scene::sky_path(scene::SKIES[sky]));
+        world.spawn((Camera3d::default(), EquirectSkybox::new(sky), scene::camera_start()));
+    })
+    .add_systems(Update, (fly_camera, keys));
+    app.run();
+    ExitCode::SUCCESS
+}
+
+/// WASD/QE, right-drag to look, scroll to change the field of view.
+fn fly_camera(
+    time: Res<Time>,
+    keys: Res<ButtonInput<KeyCode>>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+    mut camera: Query<(&mut Transform, &mut Projection), With<Camera3d>>,
+) {
+    let Ok((mut t, mut projection)) = camera.single_mut() else { return };
+    let mut m = Vec3::ZERO;
+    for (key, dir) in [
+        (KeyCode::KeyW, *t.forward()),
+        (KeyCode::KeyS, *t.back()),
+        (KeyCode::KeyA, *t.left()),
+        (KeyCode::KeyD, *t.right()),
+        (KeyCode::KeyE, Vec3::Y),
+        (KeyCode::KeyQ, Vec3::NEG_Y),
+    ] {
+        if keys.pressed(key) {
+            m += dir;
+        }
+    }
+    t.translation += m.normalize_or_zero() * 2.0 * time.delta_secs();
+    if buttons.pressed(MouseButton::Right) {
+        let (yaw, pitch, _) = t.rotation.to_euler(EulerRot::YXZ);
+        let yaw = yaw - motion.delta.x * 0.003;
+        let pitch = (pitch - motion.delta.y * 0.003).clamp(-1.5, 1.5);
+        t.rotation = Quat::from_euler(EulerRot::YXZ, yaw, pitch, 0.0);
+    }
+    if let Projection::Perspective(p) = projection.as_mut()
+        && scroll.delta.y != 0.0
+    {
+        p.fov = (p.fov - scroll.delta.y * 0.05).clamp(0.2, 2.0);
+    }
+}
+
+/// Sky switching, probe and rotation toggles, screenshots.
+fn keys(
+    mut commands: Commands,
+    keys: Res<ButtonInput<KeyCode>>,
+    server: Res<AssetServer>,
+    mut choice: ResMut<SkyChoice>,
+    mut skies: Query<&mut EquirectSkybox>,
+    mut probes: Query<&mut ReflectionProbe>,
+    mut spinning: ResMut<scene::Spinning>,
+    mut shots: Local<u32>,
+) {
+    for (i, key) in [KeyCode::Digit1, KeyCode::Digit2, KeyCode::Digit3, KeyCode::Digit4].into_iter().enumerate() {
+        if keys.just_pressed(key) && choice.0 != i {
+            choice.0 = i;
+            for mut sky in &mut skies {
+                sky.image = server.load(scene::sky_path(scene::SKIES[i]));
+            }
+            info!("sky: {}", scene::SKIES[i]);
+        }
+    }
+    if keys.just_pressed(KeyCode::KeyP) {
+        for mut p in &mut probes {
+            p.update = match p.update {
+                ProbeUpdate::EveryFrame => ProbeUpdate::Paused,
+                ProbeUpdate::Paused => ProbeUpdate::EveryFrame,
+            };
+        }
+    }
+    if keys.just_pressed(KeyCode::KeyR) {
+        spinning.0 = !spinning.0;
+    }
+    if keys.just_pressed(KeyCode::F12) {
+        *shots += 1;
+        let path = format!("screenshots/showcase-{:03}.png", *shots);
+        let _ = std::fs::create_dir_all("screenshots");
+        println!("screenshot: {path}");
+        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    }
+}
