@@ -125,18 +125,30 @@ fn main() -> ExitCode {
     let base_ms = rows[0].median_ms;
     println!("adapter: {adapter}");
     println!("main view {0}x{0}, {1} timed frames per configuration (median)\n", args.size, args.frames);
-    println!("| probes | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |");
+    println!(
+        "| probes | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |"
+    );
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
-    let mut csv = String::from("adapter,main_view,probes,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n");
+    let mut csv = String::from(
+        "adapter,main_view,probes,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n",
+    );
     for m in &rows {
         let ratio = m.median_ms / base_ms;
         let face_cost = if m.faces > 0 { (m.median_ms - base_ms) / m.faces as f64 / base_ms } else { 0.0 };
         let per_probe = if m.probes > 0 { m.texture_bytes / m.probes as u64 } else { 0 };
-        let views = if m.probes > 0 { 6 * (m.resolution as u64).pow(2) * VIEW_TEXTURE_BYTES_PER_TEXEL } else { 0 };
+        let views =
+            if m.probes > 0 { 6 * (m.resolution as u64).pow(2) * VIEW_TEXTURE_BYTES_PER_TEXEL } else { 0 };
         let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
         println!(
             "| {} | {} | {} | {:.1} | {:.2} | {:.3} | {:.2} | {:.2} |",
-            m.probes, m.resolution, m.faces, m.median_ms, ratio, face_cost, mib(per_probe), mib(views)
+            m.probes,
+            m.resolution,
+            m.faces,
+            m.median_ms,
+            ratio,
+            face_cost,
+            mib(per_probe),
+            mib(views)
         );
         csv += &format!(
             "{adapter},{},{},{},{},{:.3},{:.4},{:.5},{},{}\n",

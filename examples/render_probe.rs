@@ -10,7 +10,8 @@ use std::process::ExitCode;
 
 use bevy_prism::headless::HeadlessRenderer;
 
-const USAGE: &str = "usage: render_probe [--out FILE.png] [--size PIXELS] [--frames N] [--resolution FACE_TEXELS]";
+const USAGE: &str =
+    "usage: render_probe [--out FILE.png] [--size PIXELS] [--frames N] [--resolution FACE_TEXELS]";
 
 struct Args {
     out: String,

@@ -8,4 +8,4 @@ bash scripts/setup.sh
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
 # Render tests share one adapter: one test at a time.
-cargo test --locked -- --test-threads=1 "$@"
+cargo test --locked --all-features -- --test-threads=1 "$@"

@@ -34,6 +34,7 @@ use bevy::log::LogPlugin;
 use bevy::prelude::*;
 use bevy::render::pipelined_rendering::PipelinedRenderingPlugin;
 use bevy::render::render_asset::RenderAssets;
+use bevy::render::render_resource::PipelineCache;
 use bevy::render::render_resource::{
     BufferDescriptor, BufferUsages, CommandEncoderDescriptor, Extent3d, MapMode, PollType,
     TexelCopyBufferInfo, TexelCopyBufferLayout, TextureDimension, TextureFormat, TextureUsages,
@@ -41,13 +42,12 @@ use bevy::render::render_resource::{
 use bevy::render::renderer::{RenderAdapterInfo, RenderDevice, RenderQueue};
 use bevy::render::texture::GpuImage;
 use bevy::render::{RenderApp, RenderPlugin};
-use bevy::render::render_resource::PipelineCache;
 use bevy::time::TimeUpdateStrategy;
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 
-use crate::probe::ProbeCubemap;
 use crate::PrismPlugin;
+use crate::probe::ProbeCubemap;
 
 /// Format of the main view target: linear HDR, so read-backs are scene radiance.
 pub const MAIN_VIEW_FORMAT: TextureFormat = TextureFormat::Rgba16Float;
@@ -164,11 +164,7 @@ impl HeadlessRenderer {
     pub fn with_setup(width: u32, height: u32, setup: impl FnOnce(&mut App)) -> Self {
         let mut app = App::new();
         let mut plugins = DefaultPlugins
-            .set(WindowPlugin {
-                primary_window: None,
-                exit_condition: ExitCondition::DontExit,
-                ..default()
-            })
+            .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
             .set(RenderPlugin { synchronous_pipeline_compilation: true, ..default() })
             .disable::<WinitPlugin>()
             .disable::<PipelinedRenderingPlugin>();
@@ -311,10 +307,7 @@ impl HeadlessRenderer {
 
     /// Reads every layer of an `Rgba16Float` or `Rgba32Float` image from the GPU.
     pub fn read_image(&mut self, image: &Handle<Image>) -> Result<Vec<LinearImage>> {
-        let render = self
-            .app
-            .get_sub_app(RenderApp)
-            .ok_or_else(|| HeadlessError("no render app".into()))?;
+        let render = self.app.get_sub_app(RenderApp).ok_or_else(|| HeadlessError("no render app".into()))?;
         let world = render.world();
         let gpu = world
             .resource::<RenderAssets<GpuImage>>()

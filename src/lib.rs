@@ -56,6 +56,8 @@
 //! *t − 1*, whatever the spawn or camera order, and the main view sees frame *t*.
 
 pub mod headless;
+#[cfg(feature = "inspector")]
+pub mod inspector;
 pub mod material;
 pub mod optics;
 pub mod probe;
@@ -69,11 +71,11 @@ pub use probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
 
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
 pub mod prelude {
+    pub use crate::PrismPlugin;
     pub use crate::material::{RefractiveMaterial, UseProbe};
     pub use crate::optics::{DispersionSampling, FresnelModel};
     pub use crate::probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
     pub use crate::skybox::EquirectSkybox;
-    pub use crate::PrismPlugin;
 }
 
 /// Adds reflection probes and the refractive material. Add it after `DefaultPlugins`.
@@ -82,10 +84,6 @@ pub struct PrismPlugin;
 
 impl Plugin for PrismPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins((
-            probe::ProbePlugin,
-            material::RefractiveMaterialPlugin,
-            skybox::SkyboxPlugin,
-        ));
+        app.add_plugins((probe::ProbePlugin, material::RefractiveMaterialPlugin, skybox::SkyboxPlugin));
     }
 }

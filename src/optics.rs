@@ -41,11 +41,7 @@ pub fn reflect(incident: Vec3, normal: Vec3) -> Vec3 {
 pub fn refract(incident: Vec3, normal: Vec3, eta: f32) -> Option<Vec3> {
     let cos_i = -normal.dot(incident);
     let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
-    if k < 0.0 {
-        None
-    } else {
-        Some(eta * incident + (eta * cos_i - k.sqrt()) * normal)
-    }
+    if k < 0.0 { None } else { Some(eta * incident + (eta * cos_i - k.sqrt()) * normal) }
 }
 
 /// Critical angle (radians) for light going from index `n_inside` into `n_outside`
@@ -149,11 +145,7 @@ pub fn beer_lambert(attenuation_color: Vec3, attenuation_distance: f32, distance
         return Vec3::ONE;
     }
     let t = distance / attenuation_distance;
-    Vec3::new(
-        attenuation_color.x.powf(t),
-        attenuation_color.y.powf(t),
-        attenuation_color.z.powf(t),
-    )
+    Vec3::new(attenuation_color.x.powf(t), attenuation_color.y.powf(t), attenuation_color.z.powf(t))
 }
 
 /// Cube-map lookup direction as Bevy's shaders use it: cube maps are left-handed, Bevy's world

@@ -56,11 +56,8 @@ pub fn spawn(world: &mut World, probe_resolution: u32, probes: bool) {
     }
     let probe = ReflectionProbe { resolution: probe_resolution, ..default() };
     for (x, material) in [(-0.8, mirror), (0.8, glass)] {
-        let mut e = world.spawn((
-            Mesh3d(sphere.clone()),
-            MeshMaterial3d(material),
-            Transform::from_xyz(x, 0.6, 0.0),
-        ));
+        let mut e =
+            world.spawn((Mesh3d(sphere.clone()), MeshMaterial3d(material), Transform::from_xyz(x, 0.6, 0.0)));
         if probes {
             e.insert(probe.clone());
         }

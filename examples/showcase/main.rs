@@ -1,8 +1,9 @@
 //! The showcase: the seed report's scene with every feature of the crate.
 //!
 //! ```text
-//! cargo run --release --example showcase                     # a window
+//! cargo run --release --example showcase --features inspector   # a window, with the live UI
 //! cargo run --example showcase -- --headless --frames 8 --screenshot out.png [--sky sunset] [--size 512]
+//! cargo run --example showcase --features inspector -- --frames 60 --screenshot window.png  # window capture
 //! ```
 //!
 //! Controls (window): WASD move, Q/E down/up, right mouse button + drag to look, scroll to zoom
@@ -15,7 +16,7 @@ use std::process::ExitCode;
 
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{save_to_disk, Screenshot};
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::prelude::*;
 
@@ -32,7 +33,8 @@ struct Args {
 }
 
 fn parse(args: impl Iterator<Item = String>) -> Result<Args, String> {
-    let mut a = Args { headless: false, frames: 8, screenshot: None, sky: "sky".into(), size: 512, resolution: 128 };
+    let mut a =
+        Args { headless: false, frames: 8, screenshot: None, sky: "sky".into(), size: 512, resolution: 128 };
     let mut it = args;
     while let Some(flag) = it.next() {
         if flag == "--headless" {
@@ -43,7 +45,13 @@ fn parse(args: impl Iterator<Item = String>) -> Result<Args, String> {
             return Err(String::new());
         }
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
-        let positive = || value.parse::<u32>().ok().filter(|v| *v > 0).ok_or_else(|| format!("{flag} must be a positive integer, got {value:?}"));
+        let positive = || {
+            value
+                .parse::<u32>()
+                .ok()
+                .filter(|v| *v > 0)
+                .ok_or_else(|| format!("{flag} must be a positive integer, got {value:?}"))
+        };
         match flag.as_str() {
             "--frames" => a.frames = positive()?,
             "--size" => a.size = positive()?,
@@ -79,7 +87,11 @@ fn headless(args: &Args) -> ExitCode {
     scene::spawn(r.world_mut(), args.resolution);
     let sky = r.world().resource::<AssetServer>().load(scene::sky_path(&args.sky));
     let camera = r.main_camera();
-    r.world_mut().spawn((camera, EquirectSkybox::new(sky), scene::camera_start()));
+    r.world_mut().spawn((
+        camera,
+        EquirectSkybox { environment_light: Some(1000.0), ..EquirectSkybox::new(sky) },
+        scene::camera_start(),
+    ));
     r.settle(60);
     r.step(args.frames);
     let path = args.screenshot.as_deref().unwrap_or("showcase.png");
@@ -115,13 +127,36 @@ fn windowed(args: &Args) -> ExitCode {
         PrismPlugin,
         scene::plugin,
     ))
-    .insert_resource(SkyChoice(sky))
-    .add_systems(Startup, move |world: &mut World| {
+    .insert_resource(SkyChoice(sky));
+    // With `--features inspector`: live editing of every probe and material, and a sky picker.
+    #[cfg(feature = "inspector")]
+    app.add_plugins(bevy_prism::inspector::PrismInspectorPlugin)
+        .add_systems(bevy_egui::EguiPrimaryContextPass, sky_picker);
+    app.add_systems(Startup, move |world: &mut World| {
         scene::spawn(world, resolution);
         let sky = world.resource::<AssetServer>().load(scene::sky_path(scene::SKIES[sky]));
-        world.spawn((Camera3d::default(), EquirectSkybox::new(sky), scene::camera_start()));
+        world.spawn((
+            Camera3d::default(),
+            EquirectSkybox { environment_light: Some(1000.0), ..EquirectSkybox::new(sky) },
+            scene::camera_start(),
+        ));
     })
     .add_systems(Update, (fly_camera, keys));
+    // `--screenshot FILE` without `--headless`: capture the window after `--frames`, then quit.
+    if let Some(path) = args.screenshot.clone() {
+        let frames = args.frames;
+        app.add_systems(
+            Update,
+            move |mut commands: Commands, mut n: Local<u32>, mut exit: MessageWriter<AppExit>| {
+                *n += 1;
+                if *n == frames {
+                    commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path.clone()));
+                } else if *n == frames + 30 {
+                    exit.write(AppExit::Success);
+                }
+            },
+        );
+    }
     app.run();
     ExitCode::SUCCESS
 }
@@ -174,13 +209,11 @@ fn keys(
     mut spinning: ResMut<scene::Spinning>,
     mut shots: Local<u32>,
 ) {
-    for (i, key) in [KeyCode::Digit1, KeyCode::Digit2, KeyCode::Digit3, KeyCode::Digit4].into_iter().enumerate() {
-        if keys.just_pressed(key) && choice.0 != i {
-            choice.0 = i;
-            for mut sky in &mut skies {
-                sky.image = server.load(scene::sky_path(scene::SKIES[i]));
-            }
-            info!("sky: {}", scene::SKIES[i]);
+    for (i, key) in
+        [KeyCode::Digit1, KeyCode::Digit2, KeyCode::Digit3, KeyCode::Digit4].into_iter().enumerate()
+    {
+        if keys.just_pressed(key) {
+            set_sky(i, &mut choice, &mut skies, &server);
         }
     }
     if keys.just_pressed(KeyCode::KeyP) {
@@ -201,4 +234,35 @@ fn keys(
         println!("screenshot: {path}");
         commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
     }
+}
+
+fn set_sky(i: usize, choice: &mut SkyChoice, skies: &mut Query<&mut EquirectSkybox>, server: &AssetServer) {
+    if choice.0 != i {
+        choice.0 = i;
+        for mut sky in skies.iter_mut() {
+            sky.image = server.load(scene::sky_path(scene::SKIES[i]));
+        }
+        info!("sky: {}", scene::SKIES[i]);
+    }
+}
+
+/// The sky picker of the live UI.
+#[cfg(feature = "inspector")]
+fn sky_picker(
+    mut contexts: bevy_egui::EguiContexts,
+    mut choice: ResMut<SkyChoice>,
+    mut skies: Query<&mut EquirectSkybox>,
+    server: Res<AssetServer>,
+) {
+    let Ok(ctx) = contexts.ctx_mut() else { return };
+    let mut picked = choice.0;
+    bevy_egui::egui::Window::new("Sky").anchor(bevy_egui::egui::Align2::RIGHT_TOP, [-10.0, 10.0]).show(
+        ctx,
+        |ui| {
+            for (i, name) in scene::SKIES.iter().enumerate() {
+                ui.radio_value(&mut picked, i, *name);
+            }
+        },
+    );
+    set_sky(picked, &mut choice, &mut skies, &server);
 }

@@ -72,7 +72,10 @@ pub fn spawn_with_model(world: &mut World, resolution: u32, model_path: &str) {
     let materials = {
         let mut m = world.resource_mut::<Assets<RefractiveMaterial>>();
         [
-            m.add(RefractiveMaterial { tint: Color::linear_rgb(0.9, 0.95, 1.0), ..RefractiveMaterial::glass() }),
+            m.add(RefractiveMaterial {
+                tint: Color::linear_rgb(0.9, 0.95, 1.0),
+                ..RefractiveMaterial::glass()
+            }),
             m.add(RefractiveMaterial::mirror()),
             m.add(RefractiveMaterial::glass()),
             m.add(RefractiveMaterial {
@@ -81,7 +84,10 @@ pub fn spawn_with_model(world: &mut World, resolution: u32, model_path: &str) {
                 dispersion: DispersionSampling::Spectral(6),
                 ..RefractiveMaterial::glass()
             }),
-            m.add(RefractiveMaterial { tint: Color::linear_rgb(1.0, 0.85, 0.6), ..RefractiveMaterial::mirror() }),
+            m.add(RefractiveMaterial {
+                tint: Color::linear_rgb(1.0, 0.85, 0.6),
+                ..RefractiveMaterial::mirror()
+            }),
             m.add(RefractiveMaterial::water()),
         ]
     };
@@ -93,7 +99,12 @@ pub fn spawn_with_model(world: &mut World, resolution: u32, model_path: &str) {
         DirectionalLight { illuminance: 3000.0, shadow_maps_enabled: false, ..default() },
         Transform::from_xyz(2.0, 4.0, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
     ));
-    world.spawn((Name::new("Pedestal"), Mesh3d(pedestal), MeshMaterial3d(stone), Transform::from_xyz(0.0, 0.3, 0.0)));
+    world.spawn((
+        Name::new("Pedestal"),
+        Mesh3d(pedestal),
+        MeshMaterial3d(stone),
+        Transform::from_xyz(0.0, 0.3, 0.0),
+    ));
     world.spawn((
         Name::new("Glass Suzanne"),
         Model,

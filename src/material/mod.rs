@@ -44,13 +44,12 @@ use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::{
-    AsBindGroup, AsBindGroupShaderType, RenderPipelineDescriptor, ShaderType,
-    SpecializedMeshPipelineError,
+    AsBindGroup, AsBindGroupShaderType, RenderPipelineDescriptor, ShaderType, SpecializedMeshPipelineError,
 };
 use bevy::render::texture::GpuImage;
 use bevy::shader::ShaderRef;
 
-use crate::optics::{self, DispersionSampling, FresnelModel, SurfaceOptics, MAX_SPECTRAL_SAMPLES};
+use crate::optics::{self, DispersionSampling, FresnelModel, MAX_SPECTRAL_SAMPLES, SurfaceOptics};
 use crate::probe::ProbeCubemap;
 
 /// A surface that reflects and refracts the cubemap of a [`ReflectionProbe`](crate::ReflectionProbe).
@@ -168,13 +167,28 @@ impl RefractiveMaterial {
             }
         };
         let ior = m.ior;
-        fix("ior", &mut m.ior, ior.is_finite() && ior >= 1.0, if ior.is_finite() && ior > 4.0 { 4.0 } else { 1.0 });
+        fix(
+            "ior",
+            &mut m.ior,
+            ior.is_finite() && ior >= 1.0,
+            if ior.is_finite() && ior > 4.0 { 4.0 } else { 1.0 },
+        );
         let abbe = m.abbe;
-        fix("abbe", &mut m.abbe, abbe >= 1.0 && !abbe.is_nan(), if abbe.is_nan() || abbe <= 0.0 { f32::INFINITY } else { 1.0 });
+        fix(
+            "abbe",
+            &mut m.abbe,
+            abbe >= 1.0 && !abbe.is_nan(),
+            if abbe.is_nan() || abbe <= 0.0 { f32::INFINITY } else { 1.0 },
+        );
         let r = m.reflectance;
         fix("reflectance", &mut m.reflectance, (0.0..=1.0).contains(&r), if r > 1.0 { 1.0 } else { 0.0 });
         let mix = m.base_color_mix;
-        fix("base_color_mix", &mut m.base_color_mix, (0.0..=1.0).contains(&mix), if mix > 1.0 { 1.0 } else { 0.0 });
+        fix(
+            "base_color_mix",
+            &mut m.base_color_mix,
+            (0.0..=1.0).contains(&mix),
+            if mix > 1.0 { 1.0 } else { 0.0 },
+        );
         let d = m.attenuation_distance;
         fix("attenuation_distance", &mut m.attenuation_distance, d > 0.0, f32::INFINITY);
         let t = m.thickness;
@@ -374,9 +388,9 @@ fn bind_probe_cubemaps(
     for (entity, mut handle, use_probe) in &mut objects {
         let probe = match use_probe {
             Some(UseProbe(p)) => Some(*p),
-            None => core::iter::once(entity)
-                .chain(parents.iter_ancestors(entity))
-                .find(|e| cubemaps.contains(*e)),
+            None => {
+                core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| cubemaps.contains(*e))
+            }
         };
         let Some(cubemap) = probe.and_then(|p| cubemaps.get(p).ok()) else {
             continue;

@@ -22,8 +22,7 @@ use bevy::light::SimulationLightSystems;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
-    Extent3d, TextureDimension, TextureFormat, TextureUsages, TextureViewDescriptor,
-    TextureViewDimension,
+    Extent3d, TextureDimension, TextureFormat, TextureUsages, TextureViewDescriptor, TextureViewDimension,
 };
 use bevy::render::renderer::RenderDevice;
 use bevy::transform::TransformSystems;
@@ -99,15 +98,11 @@ pub fn validate(
     let mut resolution = probe.resolution;
     if !resolution.is_power_of_two() {
         let rounded = resolution.checked_next_power_of_two().unwrap_or(max).min(max);
-        warnings.push(format!(
-            "resolution {resolution} is not a power of two; using {rounded}"
-        ));
+        warnings.push(format!("resolution {resolution} is not a power of two; using {rounded}"));
         resolution = rounded;
     }
     if resolution > max {
-        warnings.push(format!(
-            "resolution {resolution} is above the adapter's limit of {max}; using {max}"
-        ));
+        warnings.push(format!("resolution {resolution} is above the adapter's limit of {max}; using {max}"));
         resolution = max;
     }
     Ok((ProbeSettings { resolution, near: probe.near, far: probe.far }, warnings))
@@ -180,10 +175,8 @@ fn face_image(resolution: u32, layers: u32) -> Image {
 fn cube_image(resolution: u32) -> Image {
     let mut image = face_image(resolution, 6);
     image.texture_descriptor.usage &= !TextureUsages::RENDER_ATTACHMENT;
-    image.texture_view_descriptor = Some(TextureViewDescriptor {
-        dimension: Some(TextureViewDimension::Cube),
-        ..default()
-    });
+    image.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
     image
 }
 
@@ -208,13 +201,7 @@ fn teardown_on_remove(
 fn sync_probe_settings(
     mut commands: Commands,
     probes: Query<
-        (
-            Entity,
-            Ref<ReflectionProbe>,
-            Option<Ref<RenderLayers>>,
-            Option<&ProbeCapture>,
-            Has<ProbeRejected>,
-        ),
+        (Entity, Ref<ReflectionProbe>, Option<Ref<RenderLayers>>, Option<&ProbeCapture>, Has<ProbeRejected>),
         Without<ProbeFaceCamera>,
     >,
     mut cameras: Query<(&mut Projection, &mut RenderLayers), With<ProbeFaceCamera>>,
@@ -402,9 +389,7 @@ fn follow_probes(
 fn same_skybox(a: Option<&Skybox>, b: Option<&Skybox>) -> bool {
     match (a, b) {
         (None, None) => true,
-        (Some(a), Some(b)) => {
-            a.image == b.image && a.brightness == b.brightness && a.rotation == b.rotation
-        }
+        (Some(a), Some(b)) => a.image == b.image && a.brightness == b.brightness && a.rotation == b.rotation,
         _ => false,
     }
 }

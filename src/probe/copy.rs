@@ -50,10 +50,7 @@ pub(super) fn plugin(app: &mut App) {
         .init_resource::<PendingFaceCopies>()
         .add_systems(Render, collect_face_copies.in_set(RenderSystems::PrepareResources))
         .add_systems(Core3d, copy_before_main_view.before(Core3dSystems::Prepass))
-        .add_systems(
-            RenderGraph,
-            copy_after_cameras.in_set(RenderGraphSystems::Render).after(camera_driver),
-        );
+        .add_systems(RenderGraph, copy_after_cameras.in_set(RenderGraphSystems::Render).after(camera_driver));
 }
 
 /// Lists the faces whose capture cameras render this frame (inactive cameras have no

@@ -34,7 +34,7 @@ pub mod schedule;
 use bevy::camera::visibility::RenderLayers;
 use bevy::prelude::*;
 
-pub use capture::{ProbeCubemap, ProbeFaceCamera, CAPTURE_ORDER};
+pub use capture::{CAPTURE_ORDER, ProbeCubemap, ProbeFaceCamera};
 pub use schedule::{ProbeStats, ProbeUpdate};
 
 /// Renders the scene around this entity into a cubemap, every frame by default.
@@ -117,8 +117,10 @@ pub struct ProbePlugin;
 
 impl Plugin for ProbePlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<ReflectionProbe>()
-            .register_type::<ProbeCubemap>()
-            .add_plugins((capture::plugin, schedule::plugin, copy::plugin));
+        app.register_type::<ReflectionProbe>().register_type::<ProbeCubemap>().add_plugins((
+            capture::plugin,
+            schedule::plugin,
+            copy::plugin,
+        ));
     }
 }

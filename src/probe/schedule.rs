@@ -7,8 +7,8 @@
 
 use bevy::prelude::*;
 
-use super::capture::{ProbeCapture, ProbeFaceCamera};
 use super::ReflectionProbe;
+use super::capture::{ProbeCapture, ProbeFaceCamera};
 
 /// When a probe re-renders its cubemap.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -35,12 +35,10 @@ pub struct ProbeStats {
 }
 
 pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<ProbeStats>()
-        .register_type::<ProbeStats>()
-        .add_systems(
-            PostUpdate,
-            schedule_faces.before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
-        );
+    app.init_resource::<ProbeStats>().register_type::<ProbeStats>().add_systems(
+        PostUpdate,
+        schedule_faces.before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
+    );
 }
 
 /// Turns capture cameras on or off for this frame.

@@ -23,6 +23,7 @@ use core::f32::consts::PI;
 
 use bevy::asset::{LoadState, RenderAssetUsages};
 use bevy::core_pipeline::Skybox;
+use bevy::light::EnvironmentMapLight;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
     Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
@@ -43,75 +44,190 @@ pub struct ConversionReport {
     pub clamped_texels: usize,
 }
 
+/// Linear texels of an equirectangular image, negative and non-finite values clamped to 0.
+struct Equirect {
+    width: u32,
+    height: u32,
+    texels: Vec<Vec3>,
+}
+
+impl Equirect {
+    fn read(source: &Image, report: &mut ConversionReport) -> Result<Self, String> {
+        let (w, h) = (source.width(), source.height());
+        if w == 0 || h == 0 || source.data.is_none() {
+            return Err(format!("image is empty ({w}×{h}, data on the CPU: {})", source.data.is_some()));
+        }
+        if source.texture_descriptor.size.depth_or_array_layers != 1 {
+            return Err("image is not a single 2D layer".into());
+        }
+        let mut texels = Vec::with_capacity((w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let c = source
+                    .get_color_at(x, y)
+                    .map_err(|e| format!("cannot read texel ({x}, {y}): {e}"))?
+                    .to_linear();
+                let mut v = Vec3::new(c.red, c.green, c.blue);
+                if !v.is_finite() || v.min_element() < 0.0 {
+                    report.clamped_texels += 1;
+                    v = Vec3::from_array(v.to_array().map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }));
+                }
+                texels.push(v);
+            }
+        }
+        Ok(Self { width: w, height: h, texels })
+    }
+
+    fn fetch(&self, x: i64, y: i64) -> Vec3 {
+        let x = x.rem_euclid(self.width as i64) as u32; // wraps around in longitude
+        let y = y.clamp(0, self.height as i64 - 1) as u32;
+        self.texels[(y * self.width + x) as usize]
+    }
+
+    /// Bilinear radiance in a world direction.
+    fn sample(&self, dir: Vec3) -> Vec3 {
+        let p = equirect_uv(dir) * Vec2::new(self.width as f32, self.height as f32) - 0.5;
+        let (x0, y0) = (p.x.floor(), p.y.floor());
+        let (fx, fy) = (p.x - x0, p.y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let top = self.fetch(x0, y0).lerp(self.fetch(x0 + 1, y0), fx);
+        let bottom = self.fetch(x0, y0 + 1).lerp(self.fetch(x0 + 1, y0 + 1), fx);
+        top.lerp(bottom, fy)
+    }
+
+    /// The nine spherical-harmonic coefficients (bands 0–2) of the radiance.
+    fn sh9(&self) -> [Vec3; 9] {
+        let mut c = [Vec3::ZERO; 9];
+        let (w, h) = (self.width as f32, self.height as f32);
+        for y in 0..self.height {
+            let theta = (y as f32 + 0.5) / h * PI;
+            let d_omega = (2.0 * PI / w) * (PI / h) * theta.sin();
+            for x in 0..self.width {
+                let phi = ((x as f32 + 0.5) / w - 0.5) * 2.0 * PI;
+                let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
+                let l = self.texels[(y * self.width + x) as usize] * d_omega;
+                for (ci, yi) in c.iter_mut().zip(sh9_basis(d)) {
+                    *ci += l * yi;
+                }
+            }
+        }
+        c
+    }
+}
+
+/// Real spherical harmonics up to band 2 at unit direction `d`.
+fn sh9_basis(d: Vec3) -> [f32; 9] {
+    [
+        0.282_095,
+        0.488_603 * d.y,
+        0.488_603 * d.z,
+        0.488_603 * d.x,
+        1.092_548 * d.x * d.y,
+        1.092_548 * d.y * d.z,
+        0.315_392 * (3.0 * d.z * d.z - 1.0),
+        1.092_548 * d.x * d.z,
+        0.546_274 * (d.x * d.x - d.y * d.y),
+    ]
+}
+
+/// Six `size`² faces of linear RGB, face-major, texel rows top to bottom.
+fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
+    let n = size as usize;
+    let mut faces = Vec::with_capacity(6 * n * n);
+    for face in 0..6 {
+        for y in 0..n {
+            for x in 0..n {
+                let (u, v) = ((x as f32 + 0.5) / n as f32, (y as f32 + 0.5) / n as f32);
+                faces.push(texel(optics::cube_face_direction(face, u, v).normalize()));
+            }
+        }
+    }
+    faces
+}
+
+/// An `Rgba16Float` cube image from [`cube_faces`] data, with a box-filtered mip chain when
+/// `mips` (what Bevy's environment map light samples by roughness).
+fn cube_image(faces: &[Vec3], size: u32, mips: bool) -> Image {
+    let levels = if mips { size.ilog2() + 1 } else { 1 };
+    let n = size as usize;
+    let mut data = Vec::new();
+    for face in 0..6 {
+        // Layer-major: all mips of a face, then the next face.
+        let mut level: Vec<Vec3> = faces[face * n * n..(face + 1) * n * n].to_vec();
+        let mut s = n;
+        for l in 0..levels {
+            for c in &level {
+                for channel in [c.x, c.y, c.z, 1.0] {
+                    data.extend_from_slice(&f32_to_f16(channel).to_le_bytes());
+                }
+            }
+            if l + 1 < levels {
+                let half = s / 2;
+                level = (0..half * half)
+                    .map(|i| {
+                        let (x, y) = (2 * (i % half), 2 * (i / half));
+                        (level[y * s + x]
+                            + level[y * s + x + 1]
+                            + level[(y + 1) * s + x]
+                            + level[(y + 1) * s + x + 1])
+                            / 4.0
+                    })
+                    .collect();
+                s = half;
+            }
+        }
+    }
+    // `Image::new` checks the data against mip 0 alone.
+    let mut image = Image::new_uninit(
+        Extent3d { width: size, height: size, depth_or_array_layers: 6 },
+        TextureDimension::D2,
+        TextureFormat::Rgba16Float,
+        RenderAssetUsages::default(),
+    );
+    image.data = Some(data);
+    image.texture_descriptor.mip_level_count = levels;
+    image.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    image
+}
+
 /// Resamples an equirectangular image into a cube image with `face_size`² faces.
 ///
 /// Accepts any uncompressed colour format Bevy can read pixel by pixel (the EXR and HDR
 /// loaders give `Rgba32Float`). Errors name what is wrong with the image.
 pub fn equirect_to_cubemap(source: &Image, face_size: u32) -> Result<(Image, ConversionReport), String> {
-    let (w, h) = (source.width(), source.height());
-    if w == 0 || h == 0 || source.data.is_none() {
-        return Err(format!("image is empty ({w}×{h}, data on the CPU: {})", source.data.is_some()));
-    }
-    if source.texture_descriptor.size.depth_or_array_layers != 1 {
-        return Err("image is not a single 2D layer".into());
-    }
     if face_size == 0 {
         return Err("face size 0".into());
     }
     let mut report = ConversionReport::default();
-    let mut texels = Vec::with_capacity((w * h) as usize);
-    for y in 0..h {
-        for x in 0..w {
-            let c = source
-                .get_color_at(x, y)
-                .map_err(|e| format!("cannot read texel ({x}, {y}): {e}"))?
-                .to_linear();
-            let mut v = Vec3::new(c.red, c.green, c.blue);
-            if !v.is_finite() || v.min_element() < 0.0 {
-                report.clamped_texels += 1;
-                v = Vec3::from_array(v.to_array().map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }));
-            }
-            texels.push(v);
-        }
+    let equirect = Equirect::read(source, &mut report)?;
+    let faces = cube_faces(face_size, |d| equirect.sample(d));
+    Ok((cube_image(&faces, face_size, false), report))
+}
+
+/// An image-based light from an equirectangular image, for Bevy's `EnvironmentMapLight`:
+/// `(diffuse, specular)` cubemaps. The diffuse map is the irradiance of the first nine
+/// spherical harmonics (Ramamoorthi & Hanrahan, "An Efficient Representation for Irradiance
+/// Environment Maps", SIGGRAPH 2001) divided by π, so a uniform sky of radiance `L` gives `L`
+/// (what Bevy's diffuse lookup expects); the specular map is the environment with a
+/// box-filtered mip chain (an approximation of the GGX prefilter: rough surfaces come out
+/// blurred, not exact).
+pub fn equirect_to_environment_light(source: &Image, face_size: u32) -> Result<(Image, Image), String> {
+    if !face_size.is_power_of_two() {
+        return Err(format!("face size {face_size} is not a power of two"));
     }
-    let fetch = |x: i64, y: i64| {
-        let x = x.rem_euclid(w as i64) as u32; // wraps around in longitude
-        let y = y.clamp(0, h as i64 - 1) as u32;
-        texels[(y * w + x) as usize]
+    let mut report = ConversionReport::default();
+    let equirect = Equirect::read(source, &mut report)?;
+    let sh = equirect.sh9();
+    // Cosine-lobe convolution per band (π, 2π/3, π/4), then ÷ π.
+    let band = [1.0, 2.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0, 0.25, 0.25, 0.25, 0.25, 0.25];
+    let irradiance = |d: Vec3| {
+        let y = sh9_basis(d);
+        (0..9).fold(Vec3::ZERO, |acc, i| acc + sh[i] * y[i] * band[i]).max(Vec3::ZERO)
     };
-    let sample = |uv: Vec2| {
-        let p = uv * Vec2::new(w as f32, h as f32) - 0.5;
-        let (x0, y0) = (p.x.floor(), p.y.floor());
-        let (fx, fy) = (p.x - x0, p.y - y0);
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let top = fetch(x0, y0).lerp(fetch(x0 + 1, y0), fx);
-        let bottom = fetch(x0, y0 + 1).lerp(fetch(x0 + 1, y0 + 1), fx);
-        top.lerp(bottom, fy)
-    };
-    let n = face_size as usize;
-    let mut data = Vec::with_capacity(6 * n * n * 8);
-    for face in 0..6 {
-        for y in 0..n {
-            for x in 0..n {
-                let u = (x as f32 + 0.5) / n as f32;
-                let v = (y as f32 + 0.5) / n as f32;
-                let c = sample(equirect_uv(optics::cube_face_direction(face, u, v)));
-                for channel in [c.x, c.y, c.z, 1.0] {
-                    data.extend_from_slice(&f32_to_f16(channel).to_le_bytes());
-                }
-            }
-        }
-    }
-    let mut cube = Image::new(
-        Extent3d { width: face_size, height: face_size, depth_or_array_layers: 6 },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba16Float,
-        RenderAssetUsages::default(),
-    );
-    cube.texture_view_descriptor =
-        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
-    Ok((cube, report))
+    let diffuse = cube_image(&cube_faces(16, irradiance), 16, false);
+    let specular = cube_image(&cube_faces(face_size, |d| equirect.sample(d)), face_size, true);
+    Ok((diffuse, specular))
 }
 
 /// IEEE 754 binary32 to binary16, rounding to nearest even; overflow saturates to infinity.
@@ -168,12 +284,15 @@ pub struct EquirectSkybox {
     /// Skybox brightness in cd/m² (Bevy's `Skybox::brightness`); with Bevy's default camera
     /// exposure, 1000 shows the image's values about as they are.
     pub brightness: f32,
+    /// Also light the scene with the sky: an `EnvironmentMapLight` of this intensity
+    /// ([`equirect_to_environment_light`]); `None`: the sky is only a background.
+    pub environment_light: Option<f32>,
 }
 
 impl EquirectSkybox {
     /// A skybox from `image`, 256² faces, brightness 1000.
     pub fn new(image: Handle<Image>) -> Self {
-        Self { image, face_size: 256, brightness: 1000.0 }
+        Self { image, face_size: 256, brightness: 1000.0, environment_light: None }
     }
 }
 
@@ -235,11 +354,29 @@ fn convert_equirect_skyboxes(
                         report.clamped_texels
                     );
                 }
+                let light = sky.environment_light.map(|intensity| {
+                    equirect_to_environment_light(source, sky.face_size.max(1).next_power_of_two())
+                        .map(|(diffuse, specular)| (diffuse, specular, intensity))
+                });
                 let cubemap = images.add(cube);
                 commands.entity(entity).insert((
                     Skybox { image: Some(cubemap.clone()), brightness: sky.brightness, ..default() },
                     EquirectSkyboxCubemap { source: id, cubemap, report },
                 ));
+                match light {
+                    Some(Ok((diffuse, specular, intensity))) => {
+                        commands.entity(entity).insert(EnvironmentMapLight {
+                            diffuse_map: images.add(diffuse),
+                            specular_map: images.add(specular),
+                            intensity,
+                            ..default()
+                        });
+                    }
+                    Some(Err(e)) => error!("EquirectSkybox on {entity}: no environment light: {e}"),
+                    None => {
+                        commands.entity(entity).remove::<EnvironmentMapLight>();
+                    }
+                }
             }
             Err(e) => {
                 if !failed.contains(&id) {
@@ -266,6 +403,41 @@ mod tests {
         assert!(f16_to_f32(f32_to_f16(f32::NAN)).is_nan());
     }
 
+    /// An `Rgba32Float` image of `w × h` texels, row by row.
+    fn rgba32f(w: u32, h: u32, texels: impl IntoIterator<Item = Vec3>) -> Image {
+        let data: Vec<u8> =
+            texels.into_iter().flat_map(|c| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
+        Image::new(
+            Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            TextureDimension::D2,
+            data,
+            TextureFormat::Rgba32Float,
+            RenderAssetUsages::default(),
+        )
+    }
+
+    #[test]
+    fn uniform_sky_irradiance_and_mips() {
+        let (w, h) = (64u32, 32u32);
+        let c = Vec3::new(0.5, 0.25, 1.0);
+        let source = rgba32f(w, h, (0..w * h).map(|_| c));
+        let (diffuse, specular) = equirect_to_environment_light(&source, 32).unwrap();
+        // A uniform sky of radiance L: irradiance π L, stored ÷ π.
+        let bytes = diffuse.data.as_ref().unwrap();
+        for texel in [0usize, 100, 6 * 16 * 16 - 1] {
+            let got: Vec<f32> = (0..3)
+                .map(|i| {
+                    f16_to_f32(u16::from_le_bytes([bytes[texel * 8 + 2 * i], bytes[texel * 8 + 2 * i + 1]]))
+                })
+                .collect();
+            assert!(Vec3::new(got[0], got[1], got[2]).distance(c) < 0.01, "{got:?}");
+        }
+        assert_eq!(specular.texture_descriptor.mip_level_count, 6);
+        let texels: usize = (0..6).map(|l| (32usize >> l).pow(2)).sum();
+        assert_eq!(specular.data.as_ref().unwrap().len(), 6 * texels * 8);
+        assert!(equirect_to_environment_light(&source, 24).is_err());
+    }
+
     #[test]
     fn equirect_mapping_convention() {
         assert!(equirect_uv(Vec3::NEG_Z).abs_diff_eq(Vec2::new(0.5, 0.5), 1e-6));
@@ -280,28 +452,19 @@ mod tests {
     #[test]
     fn conversion_puts_each_direction_on_its_texel() {
         let (w, h) = (256u32, 128u32);
-        let mut data = Vec::new();
-        for y in 0..h {
-            for x in 0..w {
-                let phi = ((x as f32 + 0.5) / w as f32 - 0.5) * 2.0 * PI;
-                let theta = (y as f32 + 0.5) / h as f32 * PI;
-                let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
-                let c = d * 0.5 + 0.5;
-                for v in [c.x, c.y, c.z, 1.0] {
-                    data.extend_from_slice(&v.to_le_bytes());
-                }
+        let texels = (0..w * h).map(|i| {
+            let (x, y) = (i % w, i / w);
+            let phi = ((x as f32 + 0.5) / w as f32 - 0.5) * 2.0 * PI;
+            let theta = (y as f32 + 0.5) / h as f32 * PI;
+            let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
+            // Two bad texels.
+            match i {
+                0 => Vec3::new(-1.0, 0.5, 0.5),
+                1 => Vec3::new(f32::NAN, 0.5, 0.5),
+                _ => d * 0.5 + 0.5,
             }
-        }
-        // Two bad texels.
-        data[0..4].copy_from_slice(&(-1.0f32).to_le_bytes());
-        data[16..20].copy_from_slice(&f32::NAN.to_le_bytes());
-        let source = Image::new(
-            Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-            TextureDimension::D2,
-            data,
-            TextureFormat::Rgba32Float,
-            RenderAssetUsages::default(),
-        );
+        });
+        let source = rgba32f(w, h, texels);
         let (cube, report) = equirect_to_cubemap(&source, 16).unwrap();
         assert_eq!(report.clamped_texels, 2);
         let bytes = cube.data.as_ref().unwrap();

@@ -288,14 +288,24 @@ pub fn spawn_refractive_sphere(
     let m = mesh(r, sphere(radius));
     let mat = refractive(r, material);
     r.world_mut()
-        .spawn((m, mat, ReflectionProbe { resolution: probe, ..default() }, Transform::from_translation(center)))
+        .spawn((
+            m,
+            mat,
+            ReflectionProbe { resolution: probe, ..default() },
+            Transform::from_translation(center),
+        ))
         .id()
 }
 
 /// Asserts that at most `percent` % of the robust pixels differ from the prediction, and that
 /// there were enough of them.
 #[track_caller]
-pub fn assert_matches(image: &LinearImage, predict: impl Fn(u32, u32) -> Option<Vec3>, tol: f32, percent: f32) {
+pub fn assert_matches(
+    image: &LinearImage,
+    predict: impl Fn(u32, u32) -> Option<Vec3>,
+    tol: f32,
+    percent: f32,
+) {
     let (compared, bad) = compare_robust(image, predict, tol);
     assert!(compared > (image.width * image.height / 2) as usize, "too few robust pixels: {compared}");
     assert!(

@@ -43,7 +43,12 @@ fn mirror_sphere_reflects_red_cube() {
             Some(if hit_box(Vec3::ZERO, dir, cube_center, half) { RED } else { SKY })
         };
         let (compared, bad) = compare_robust(&face, predict, 0.02);
-        assert!(bad.is_empty(), "face {f}: {} of {compared} texels differ, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+        assert!(
+            bad.is_empty(),
+            "face {f}: {} of {compared} texels differ, e.g. {:?}",
+            bad.len(),
+            &bad[..bad.len().min(5)]
+        );
         red_texels += face.pixels.iter().filter(|p| near(rgb(**p), RED, 0.02)).count();
     }
     assert!(red_texels >= 20, "the cube is missing from the cubemap ({red_texels} texels)");
@@ -60,7 +65,12 @@ fn mirror_sphere_reflects_red_cube() {
     let (compared, bad) = compare_robust(&view, &predict, 0.05);
     assert!(compared > (VIEW * VIEW * 8 / 10) as usize, "too few pixels compared: {compared}");
     // The sphere's polygonal silhouette and interpolated normals allow a few stray pixels.
-    assert!(bad.len() * 100 <= compared, "{} of {compared} pixels differ, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    assert!(
+        bad.len() * 100 <= compared,
+        "{} of {compared} pixels differ, e.g. {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
     // The core of the reflection (red all around, whatever a 2-pixel shift) must be red.
     let core: Vec<(u32, u32)> = (0..VIEW * VIEW)
         .map(|i| (i % VIEW, i / VIEW))
@@ -69,7 +79,11 @@ fn mirror_sphere_reflects_red_cube() {
         .collect();
     assert!(core.len() >= 3, "the scene should show a large reflection ({} core pixels)", core.len());
     for &(x, y) in &core {
-        assert!(near(rgb(view.get(x, y)), RED, 0.05), "({x}, {y}) should reflect the cube: {}", view.get(x, y));
+        assert!(
+            near(rgb(view.get(x, y)), RED, 0.05),
+            "({x}, {y}) should reflect the cube: {}",
+            view.get(x, y)
+        );
     }
 }
 
@@ -155,10 +169,8 @@ fn moved_probe_captures_from_new_position() {
     let mut r = renderer();
     let cube = Vec3::new(3.0, 0.0, 0.0);
     spawn_box(&mut r, cube, 1.0, RED);
-    let probe = r
-        .world_mut()
-        .spawn((ReflectionProbe { resolution: 32, ..default() }, Transform::IDENTITY))
-        .id();
+    let probe =
+        r.world_mut().spawn((ReflectionProbe { resolution: 32, ..default() }, Transform::IDENTITY)).id();
     warm_up(&mut r);
     r.step(1);
     assert!(near(rgb(r.read_probe_face(probe, 0).unwrap().sample_uv(0.5, 0.5)), RED, 0.02));
@@ -320,7 +332,12 @@ fn use_probe_shares_one_probe_between_objects() {
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
     let centers = [Vec3::new(-1.3, 0.0, 0.0), Vec3::new(1.3, 0.0, 0.0)];
     for c in centers {
-        r.world_mut().spawn((sphere_mesh.clone(), mirror.clone(), UseProbe(probe), Transform::from_translation(c)));
+        r.world_mut().spawn((
+            sphere_mesh.clone(),
+            mirror.clone(),
+            UseProbe(probe),
+            Transform::from_translation(c),
+        ));
     }
     let eye = Vec3::new(0.0, 0.0, 6.0);
     let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
@@ -343,7 +360,12 @@ fn use_probe_shares_one_probe_between_objects() {
     let (compared, bad) = compare_robust(&view, &predict, 0.05);
     let predicted_red = (0..VIEW * VIEW).filter(|i| predict(i % VIEW, i / VIEW) == Some(RED)).count();
     assert!(predicted_red >= 30, "{predicted_red}");
-    assert!(bad.len() * 100 <= compared, "{} of {compared} differ: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    assert!(
+        bad.len() * 100 <= compared,
+        "{} of {compared} differ: {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
     assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 1, "no material copies");
 }
 

@@ -5,9 +5,9 @@ use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::texture::GpuImage;
 use bevy_prism::headless::HeadlessRenderer;
+use bevy_prism::prelude::*;
 use bevy_prism::probe::capture::validate;
 use bevy_prism::probe::{ProbeFaceCamera, ProbeStats};
-use bevy_prism::prelude::*;
 
 use crate::common::*;
 
@@ -84,9 +84,8 @@ fn bad_probes_do_not_break_the_scene() {
     let mut r = renderer();
     let red = Vec3::new(1.0, 0.0, 0.0);
     spawn_box(&mut r, Vec3::new(3.0, 0.0, 0.0), 1.0, red);
-    let spawn = |r: &mut HeadlessRenderer, probe: ReflectionProbe, t: Transform| {
-        r.world_mut().spawn((probe, t)).id()
-    };
+    let spawn =
+        |r: &mut HeadlessRenderer, probe: ReflectionProbe, t: Transform| r.world_mut().spawn((probe, t)).id();
     let zero = spawn(&mut r, ReflectionProbe { resolution: 0, ..default() }, Transform::IDENTITY);
     let npot = spawn(&mut r, ReflectionProbe { resolution: 20, ..default() }, Transform::IDENTITY);
     let planes = spawn(&mut r, ReflectionProbe { near: 5.0, far: 1.0, ..default() }, Transform::IDENTITY);

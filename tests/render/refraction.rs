@@ -9,7 +9,10 @@ use crate::common::*;
 
 const EYE: Vec3 = Vec3::new(0.0, 0.0, 4.0);
 
-fn scene(backdrop: &Backdrop, material: RefractiveMaterial) -> (bevy_prism::headless::HeadlessRenderer, Transform) {
+fn scene(
+    backdrop: &Backdrop,
+    material: RefractiveMaterial,
+) -> (bevy_prism::headless::HeadlessRenderer, Transform) {
     let mut r = renderer();
     backdrop.spawn(&mut r);
     spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 128);
@@ -169,7 +172,8 @@ fn spectral_dispersion_matches_prediction() {
     assert_eq!(material.optics().samples.len(), 9);
     let optics = material.optics();
     let plain = RefractiveMaterial { abbe: f32::INFINITY, ..material.clone() }.optics();
-    let per_channel = RefractiveMaterial { dispersion: DispersionSampling::PerChannel, ..material.clone() }.optics();
+    let per_channel =
+        RefractiveMaterial { dispersion: DispersionSampling::PerChannel, ..material.clone() }.optics();
     let (mut r, camera) = scene(&backdrop, material);
     let view = r.read_main_view().unwrap();
     for without in [&plain, &per_channel] {

@@ -57,7 +57,9 @@ fn showcase_renders_the_scene() {
     assert!(mean > 0.05 && var.sqrt() > 0.05, "blank or uniform: mean {mean}, sd {}", var.sqrt());
 
     let (_, empty) = render("sky", false, scene::MODEL);
-    for (name, at) in [("mirror sphere", Vec3::new(-1.4, 0.45, 0.6)), ("glass sphere", Vec3::new(1.4, 0.45, 0.6))] {
+    for (name, at) in
+        [("mirror sphere", Vec3::new(-1.4, 0.45, 0.6)), ("glass sphere", Vec3::new(1.4, 0.45, 0.6))]
+    {
         let (x, y) = project(at);
         let d = (sky.get(x, y) - empty.get(x, y)).truncate().abs().max_element();
         assert!(d > 0.05, "the {name} at ({x}, {y}) looks like the plain sky ({d})");

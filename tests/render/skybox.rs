@@ -72,7 +72,7 @@ fn equirect_sky_shows_in_probe_faces() {
         .world_mut()
         .spawn((
             camera,
-            EquirectSkybox { image: sky, face_size: 64, brightness },
+            EquirectSkybox { image: sky, face_size: 64, brightness, environment_light: None },
             Transform::from_xyz(0.0, 0.0, 5.0),
         ))
         .id();
@@ -96,7 +96,8 @@ fn equirect_sky_shows_in_probe_faces() {
 fn switching_the_sky_updates_probes() {
     let mut r = renderer();
     let solid = |c: Vec3| {
-        let data: Vec<u8> = (0..8 * 4).flat_map(|_| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
+        let data: Vec<u8> =
+            (0..8 * 4).flat_map(|_| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
         Image::new(
             Extent3d { width: 8, height: 4, depth_or_array_layers: 1 },
             TextureDimension::D2,
@@ -112,14 +113,14 @@ fn switching_the_sky_updates_probes() {
     };
     let probe = r.world_mut().spawn(ReflectionProbe { resolution: 16, ..default() }).id();
     let camera = r.main_camera();
-    let cam = r
-        .world_mut()
-        .spawn((camera, EquirectSkybox::new(sky_a), Transform::from_xyz(0.0, 0.0, 5.0)))
-        .id();
+    let cam =
+        r.world_mut().spawn((camera, EquirectSkybox::new(sky_a), Transform::from_xyz(0.0, 0.0, 5.0))).id();
     warm_up(&mut r);
     r.step(1);
     let scale = 1000.0 * Exposure::default().exposure();
-    let seen = |r: &mut bevy_prism::headless::HeadlessRenderer| rgb(r.read_probe_face(probe, 2).unwrap().sample_uv(0.5, 0.5));
+    let seen = |r: &mut bevy_prism::headless::HeadlessRenderer| {
+        rgb(r.read_probe_face(probe, 2).unwrap().sample_uv(0.5, 0.5))
+    };
     assert!(near(seen(&mut r), a * scale, 0.01));
     r.world_mut().get_mut::<EquirectSkybox>(cam).unwrap().image = sky_b;
     r.step(3);
@@ -164,4 +165,46 @@ fn missing_hdri_keeps_the_scene_running() {
     assert!(r.world().get::<bevy::core_pipeline::Skybox>(cam).is_none());
     let face = r.read_probe_face(probe, 0).unwrap();
     assert!(near(rgb(face.sample_uv(0.5, 0.5)), SKY, 0.01));
+}
+
+/// `environment_light`: the sky lights the scene. Under a uniform sky of radiance `L`, a matte
+/// white sphere facing the camera shows Lambert's `albedo · L` at the camera's exposure.
+#[test]
+fn sky_lights_the_scene() {
+    let mut r = renderer();
+    let c = Vec3::new(0.5, 0.25, 1.0);
+    let data: Vec<u8> = (0..32 * 16).flat_map(|_| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
+    let sky = Image::new(
+        Extent3d { width: 32, height: 16, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba32Float,
+        RenderAssetUsages::default(),
+    );
+    let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
+    let albedo = 0.8;
+    let m = mesh(&mut r, sphere(1.0));
+    let material = r.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+        base_color: Color::linear_rgb(albedo, albedo, albedo),
+        perceptual_roughness: 1.0,
+        reflectance: 0.0,
+        ..default()
+    });
+    r.world_mut().spawn((m, MeshMaterial3d(material)));
+    let camera = r.main_camera();
+    let intensity = 1000.0;
+    r.world_mut().spawn((
+        camera,
+        EquirectSkybox { environment_light: Some(intensity), face_size: 32, ..EquirectSkybox::new(sky) },
+        Transform::from_xyz(0.0, 0.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    r.settle(20);
+    r.step(2);
+    let view = r.read_main_view().unwrap();
+    let want = albedo * c * intensity * Exposure::default().exposure();
+    let got = rgb(view.get(VIEW / 2, VIEW / 2));
+    assert!(
+        (got - want).abs().max_element() < 0.05 * want.max_element(),
+        "lit sphere {got}, Lambert predicts {want}"
+    );
 }

@@ -89,7 +89,12 @@ fn normal_and_grazing_incidence() {
         } else {
             // The pane is a sliver around the horizon row: compare the rows it covers.
             let (compared, bad) = compare_robust(&view, predict, 0.03);
-            assert!(compared > 0 && bad.len() * 50 <= compared, "{label}: {} of {compared} differ: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+            assert!(
+                compared > 0 && bad.len() * 50 <= compared,
+                "{label}: {} of {compared} differ: {:?}",
+                bad.len(),
+                &bad[..bad.len().min(5)]
+            );
         }
     }
 }
@@ -153,7 +158,8 @@ fn broken_normals_render_finite() {
         m.insert_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]));
         m
     };
-    let probe = r.world_mut().spawn((ReflectionProbe { resolution: 64, ..default() }, Transform::IDENTITY)).id();
+    let probe =
+        r.world_mut().spawn((ReflectionProbe { resolution: 64, ..default() }, Transform::IDENTITY)).id();
     for (x0, normal) in [(-1.6, [0.0, 0.0, 0.0]), (0.1, [f32::NAN, 0.0, f32::NAN])] {
         let m = mesh(&mut r, quad(x0, normal));
         let mat = refractive(&mut r, material.clone());
