@@ -121,12 +121,11 @@ pub fn face_rotation(face: usize) -> Quat {
 pub(crate) struct ProbeRejected;
 
 /// Plugin-internal state of a probe with live capture views.
-#[derive(Component)]
+#[derive(Component, Clone)]
 pub(crate) struct ProbeCapture {
+    /// The six capture cameras; their render targets hold the face images.
     pub cameras: [Entity; 6],
     pub settings: ProbeSettings,
-    /// The face images are held by the cameras' render targets; the copy reads them.
-    pub face_images: [Handle<Image>; 6],
     /// Whether the last transform was finite; captures are skipped while it is not.
     pub transform_ok: bool,
 }
@@ -256,7 +255,7 @@ fn sync_probe_settings(
                     *l = view_layers.clone();
                 }
             }
-            commands.entity(entity).insert(ProbeCapture { settings, ..clone_capture(capture) });
+            commands.entity(entity).insert(ProbeCapture { settings, ..capture.clone() });
             continue;
         }
         if let Some(capture) = capture {
@@ -287,17 +286,8 @@ fn sync_probe_settings(
         });
         commands.entity(entity).insert((
             ProbeCubemap { image: cube, resolution: settings.resolution },
-            ProbeCapture { cameras, settings, face_images, transform_ok: true },
+            ProbeCapture { cameras, settings, transform_ok: true },
         ));
-    }
-}
-
-fn clone_capture(c: &ProbeCapture) -> ProbeCapture {
-    ProbeCapture {
-        cameras: c.cameras,
-        settings: c.settings,
-        face_images: c.face_images.clone(),
-        transform_ok: c.transform_ok,
     }
 }
 

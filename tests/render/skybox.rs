@@ -208,3 +208,22 @@ fn sky_lights_the_scene() {
         "lit sphere {got}, Lambert predicts {want}"
     );
 }
+
+/// A corrupt file: the loader fails, an error names the path, the scene keeps rendering with
+/// its clear colour.
+#[test]
+fn corrupt_hdri_keeps_the_scene_running() {
+    let mut r = renderer();
+    let sky = r.world().resource::<AssetServer>().load::<Image>("tests/corrupt.exr");
+    let probe = r.world_mut().spawn(ReflectionProbe { resolution: 16, ..default() }).id();
+    let camera = r.main_camera();
+    let cam = r.world_mut().spawn((camera, EquirectSkybox::new(sky.clone()), Transform::IDENTITY)).id();
+    r.settle(20);
+    r.step(5);
+    assert!(r.exit_requested().is_none());
+    let state = r.world().resource::<AssetServer>().get_load_state(sky.id());
+    assert!(matches!(state, Some(bevy::asset::LoadState::Failed(_))), "{state:?}");
+    assert!(r.world().get::<EquirectSkyboxCubemap>(cam).is_none());
+    let face = r.read_probe_face(probe, 0).unwrap();
+    assert!(near(rgb(face.sample_uv(0.5, 0.5)), SKY, 0.01));
+}
