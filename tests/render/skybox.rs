@@ -33,27 +33,32 @@ fn axis_color(d: Vec3) -> Vec3 {
     COLORS[i]
 }
 
-/// An equirectangular image coloured by the nearest world axis, with a few negative texels.
-fn axis_coded_equirect() -> Image {
-    let (w, h) = (128u32, 64u32);
-    let mut data = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let phi = ((x as f32 + 0.5) / w as f32 - 0.5) * 2.0 * core::f32::consts::PI;
-            let theta = (y as f32 + 0.5) / h as f32 * core::f32::consts::PI;
-            let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
-            let c = if x == 5 && y < 3 { Vec3::splat(-4.0) } else { axis_color(d) };
-            for v in [c.x, c.y, c.z, 1.0] {
-                data.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-    }
+/// An `Rgba32Float` image of `w × h` texels, row by row.
+fn rgba32f(w: u32, h: u32, texels: impl IntoIterator<Item = Vec3>) -> Image {
+    let data: Vec<u8> =
+        texels.into_iter().flat_map(|c| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
     Image::new(
         Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         TextureDimension::D2,
         data,
         TextureFormat::Rgba32Float,
         RenderAssetUsages::default(),
+    )
+}
+
+/// An equirectangular image coloured by the nearest world axis, with a few negative texels.
+fn axis_coded_equirect() -> Image {
+    let (w, h) = (128u32, 64u32);
+    rgba32f(
+        w,
+        h,
+        (0..w * h).map(|i| {
+            let (x, y) = (i % w, i / w);
+            let phi = ((x as f32 + 0.5) / w as f32 - 0.5) * 2.0 * core::f32::consts::PI;
+            let theta = (y as f32 + 0.5) / h as f32 * core::f32::consts::PI;
+            let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
+            if x == 5 && y < 3 { Vec3::splat(-4.0) } else { axis_color(d) }
+        }),
     )
 }
 
@@ -95,17 +100,7 @@ fn equirect_sky_shows_in_probe_faces() {
 #[test]
 fn switching_the_sky_updates_probes() {
     let mut r = renderer();
-    let solid = |c: Vec3| {
-        let data: Vec<u8> =
-            (0..8 * 4).flat_map(|_| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
-        Image::new(
-            Extent3d { width: 8, height: 4, depth_or_array_layers: 1 },
-            TextureDimension::D2,
-            data,
-            TextureFormat::Rgba32Float,
-            RenderAssetUsages::default(),
-        )
-    };
+    let solid = |c: Vec3| rgba32f(8, 4, (0..8 * 4).map(|_| c));
     let (a, b) = (Vec3::new(0.2, 0.1, 0.0), Vec3::new(0.0, 0.3, 0.6));
     let (sky_a, sky_b) = {
         let mut images = r.world_mut().resource_mut::<Assets<Image>>();
@@ -149,22 +144,29 @@ fn shipped_hdri_loads_and_is_clamped() {
     assert!(view.pixels.iter().all(|p| p.truncate().min_element() >= 0.0));
 }
 
-/// A missing file: an error naming the path, no skybox, and the scene keeps rendering (the
-/// probe shows the clear colour).
-#[test]
-fn missing_hdri_keeps_the_scene_running() {
+/// Loads `path` as the camera's sky, expects the load to fail, and checks that the scene keeps
+/// rendering: no error exit, no skybox, the probe shows the clear colour.
+fn assert_bad_sky_keeps_scene_running(path: &str) {
     let mut r = renderer();
-    let sky = r.world().resource::<AssetServer>().load::<Image>("hdri/does-not-exist.exr");
+    let sky = r.world().resource::<AssetServer>().load::<Image>(path.to_string());
     let probe = r.world_mut().spawn(ReflectionProbe { resolution: 16, ..default() }).id();
     let camera = r.main_camera();
-    let cam = r.world_mut().spawn((camera, EquirectSkybox::new(sky), Transform::IDENTITY)).id();
+    let cam = r.world_mut().spawn((camera, EquirectSkybox::new(sky.clone()), Transform::IDENTITY)).id();
     r.settle(20);
     r.step(5);
     assert!(r.exit_requested().is_none());
+    let state = r.world().resource::<AssetServer>().get_load_state(sky.id());
+    assert!(matches!(state, Some(bevy::asset::LoadState::Failed(_))), "{path}: {state:?}");
     assert!(r.world().get::<EquirectSkyboxCubemap>(cam).is_none());
     assert!(r.world().get::<bevy::core_pipeline::Skybox>(cam).is_none());
     let face = r.read_probe_face(probe, 0).unwrap();
     assert!(near(rgb(face.sample_uv(0.5, 0.5)), SKY, 0.01));
+}
+
+/// A missing file: an error naming the path, and the scene keeps rendering.
+#[test]
+fn missing_hdri_keeps_the_scene_running() {
+    assert_bad_sky_keeps_scene_running("hdri/does-not-exist.exr");
 }
 
 /// `environment_light`: the sky lights the scene. Under a uniform sky of radiance `L`, a matte
@@ -173,14 +175,7 @@ fn missing_hdri_keeps_the_scene_running() {
 fn sky_lights_the_scene() {
     let mut r = renderer();
     let c = Vec3::new(0.5, 0.25, 1.0);
-    let data: Vec<u8> = (0..32 * 16).flat_map(|_| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
-    let sky = Image::new(
-        Extent3d { width: 32, height: 16, depth_or_array_layers: 1 },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba32Float,
-        RenderAssetUsages::default(),
-    );
+    let sky = rgba32f(32, 16, (0..32 * 16).map(|_| c));
     let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
     let albedo = 0.8;
     let m = mesh(&mut r, sphere(1.0));
@@ -209,21 +204,8 @@ fn sky_lights_the_scene() {
     );
 }
 
-/// A corrupt file: the loader fails, an error names the path, the scene keeps rendering with
-/// its clear colour.
+/// A corrupt file: the loader fails, an error names the path, and the scene keeps rendering.
 #[test]
 fn corrupt_hdri_keeps_the_scene_running() {
-    let mut r = renderer();
-    let sky = r.world().resource::<AssetServer>().load::<Image>("tests/corrupt.exr");
-    let probe = r.world_mut().spawn(ReflectionProbe { resolution: 16, ..default() }).id();
-    let camera = r.main_camera();
-    let cam = r.world_mut().spawn((camera, EquirectSkybox::new(sky.clone()), Transform::IDENTITY)).id();
-    r.settle(20);
-    r.step(5);
-    assert!(r.exit_requested().is_none());
-    let state = r.world().resource::<AssetServer>().get_load_state(sky.id());
-    assert!(matches!(state, Some(bevy::asset::LoadState::Failed(_))), "{state:?}");
-    assert!(r.world().get::<EquirectSkyboxCubemap>(cam).is_none());
-    let face = r.read_probe_face(probe, 0).unwrap();
-    assert!(near(rgb(face.sample_uv(0.5, 0.5)), SKY, 0.01));
+    assert_bad_sky_keeps_scene_running("tests/corrupt.exr");
 }
