@@ -9,4 +9,4 @@ bash scripts/setup.sh
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
 if [[ " $* " != *" --screenshot "* ]]; then set -- --screenshot showcase.png "$@"; fi
-cargo run --locked --features inspector --example showcase -- --headless "$@"
+cargo run --locked --all-features --example showcase -- --headless "$@"

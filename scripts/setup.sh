@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Installs what building and rendering need on a fresh Debian/Ubuntu machine (idempotent):
-# Bevy's Linux build dependencies and a Vulkan driver (Mesa's lavapipe, for machines without
-# a GPU; a real GPU driver is used instead where one is installed).
+# Bevy's Linux build dependencies, a C++ compiler (for NVIDIA FLIP) and a Vulkan driver (Mesa's
+# lavapipe, for machines without a GPU; a real GPU driver is used instead where one is installed).
 set -euo pipefail
-packages=(pkg-config libasound2-dev libudev-dev libwayland-dev libxkbcommon-dev
+packages=(pkg-config g++ libasound2-dev libudev-dev libwayland-dev libxkbcommon-dev
           libvulkan1 mesa-vulkan-drivers)
 missing=()
 for p in "${packages[@]}"; do

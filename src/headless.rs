@@ -162,12 +162,26 @@ impl HeadlessRenderer {
     /// Like [`new`](Self::new), calling `setup` (to add plugins or resources) before the app is
     /// finished.
     pub fn with_setup(width: u32, height: u32, setup: impl FnOnce(&mut App)) -> Self {
+        Self::build(width, height, None, setup)
+    }
+
+    /// Like [`new`](Self::new), with the asset server reading from `folder` instead of Bevy's
+    /// default (`assets/` beside the executable, or under `CARGO_MANIFEST_DIR` with cargo).
+    pub fn with_asset_folder(width: u32, height: u32, folder: &Path) -> Self {
+        Self::build(width, height, Some(folder), |_| {})
+    }
+
+    fn build(width: u32, height: u32, assets: Option<&Path>, setup: impl FnOnce(&mut App)) -> Self {
         let mut app = App::new();
         let mut plugins = DefaultPlugins
             .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
             .set(RenderPlugin { synchronous_pipeline_compilation: true, ..default() })
             .disable::<WinitPlugin>()
             .disable::<PipelinedRenderingPlugin>();
+        if let Some(folder) = assets {
+            plugins =
+                plugins.set(AssetPlugin { file_path: folder.to_string_lossy().into_owned(), ..default() });
+        }
         if LOGGER_INSTALLED.swap(true, Ordering::SeqCst) {
             plugins = plugins.disable::<LogPlugin>();
         } else {

@@ -51,10 +51,15 @@
 //! [`skybox`] turns equirectangular HDR images into cubemaps for Bevy's `Skybox` (and so for
 //! the probes' backgrounds).
 //!
+//! With the `eval` feature, [`eval`] measures all of this against a Mitsuba 3 path tracer:
+//! scene files both render, image metrics (PSNR, SSIM, FLIP) and frame timings.
+//!
 //! Because captures read cubemaps that are only written between the captures and the main
 //! views, every capture in frame *t* sees the other probes as they were at the end of frame
 //! *t − 1*, whatever the spawn or camera order, and the main view sees frame *t*.
 
+#[cfg(feature = "eval")]
+pub mod eval;
 pub mod headless;
 #[cfg(feature = "inspector")]
 pub mod inspector;

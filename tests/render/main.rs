@@ -4,6 +4,8 @@
 //! Run with one test thread: every test builds its own small app on the one adapter.
 
 mod common;
+#[cfg(feature = "eval")]
+mod evaluation;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;

@@ -1,0 +1,156 @@
+//! Renders a scene file (`assets/scenes/*.json`) headless with bevy_prism and writes the image
+//! without tone mapping (sRGB PNG, optionally linear EXR) and a JSON of timings.
+//!
+//! ```text
+//! cargo run --all-features --example render_scene -- assets/scenes/mirror_glass.json \
+//!     --out out.png [--exr out.exr] [--json out.json] [--frames N] [--reference reference/images/mirror_glass.exr] \
+//!     [--heatmap flip.png] [method options]
+//! ```
+//!
+//! The JSON holds the median frame time after warm-up, the same scene's median frame time with
+//! the probes paused (same run), their ratio, the adapter, the method, and with `--reference`
+//! the PSNR, SSIM and FLIP against that image, whole and inside the mirror/glass mask.
+
+#[path = "../common/cli.rs"]
+mod cli;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use bevy_prism::eval::method::{METHOD_OPTIONS, Method, dispersion_name, fresnel_name};
+use bevy_prism::eval::scene::SceneFile;
+use bevy_prism::eval::{metrics, read_exr, stage, write_exr, write_rgb8_png};
+
+const USAGE: &str =
+    "usage: render_scene <scene.json> --out FILE.png [--exr FILE.exr] [--json FILE.json] [--frames N]
+                    [--reference REF.exr] [--heatmap FLIP.png] [method options]
+  --frames N    timed frames with probes on and as many with probes paused (default 10; 0: no timing)";
+
+struct Args {
+    scene: PathBuf,
+    out: PathBuf,
+    exr: Option<PathBuf>,
+    json: Option<PathBuf>,
+    frames: u32,
+    reference: Option<PathBuf>,
+    heatmap: Option<PathBuf>,
+    method: Method,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut it = std::env::args().skip(1);
+    let mut scene = None;
+    let mut args = Args {
+        scene: PathBuf::new(),
+        out: PathBuf::new(),
+        exr: None,
+        json: None,
+        frames: 10,
+        reference: None,
+        heatmap: None,
+        method: Method::default(),
+    };
+    let mut out = None;
+    while let Some(flag) = it.next() {
+        if !flag.starts_with("--") {
+            if scene.replace(PathBuf::from(&flag)).is_some() {
+                return Err(format!("more than one scene file ({flag:?})"));
+            }
+            continue;
+        }
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        if args.method.set_option(&flag, &value)? {
+            continue;
+        }
+        match flag.as_str() {
+            "--out" => out = Some(PathBuf::from(value)),
+            "--exr" => args.exr = Some(value.into()),
+            "--json" => args.json = Some(value.into()),
+            "--reference" => args.reference = Some(value.into()),
+            "--heatmap" => args.heatmap = Some(value.into()),
+            "--frames" => {
+                args.frames =
+                    value.parse().map_err(|_| format!("--frames {value:?}: expected an integer >= 0"))?
+            }
+            other => return Err(format!("unknown option {other:?}")),
+        }
+    }
+    args.scene = scene.ok_or("no scene file given")?;
+    args.out = out.ok_or("--out is required")?;
+    Ok(args)
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let assets = stage::default_assets_dir();
+    let scene = SceneFile::load(&args.scene, &assets)?;
+    let rendered = stage::render(&scene, &args.method, &assets, args.frames)?;
+    rendered.image.save_png(&args.out).map_err(|e| e.to_string())?;
+    println!("wrote {}", args.out.display());
+    if let Some(exr) = &args.exr {
+        write_exr(&rendered.image, exr)?;
+        println!("wrote {}", exr.display());
+    }
+    let mut scores = String::new();
+    if let Some(reference) = &args.reference {
+        let reference = read_exr(reference)?;
+        let mask = stage::object_mask(&scene, &assets)?;
+        let s = metrics::score(&reference, &rendered.image, &mask)?;
+        let num = |v: f64| if v.is_finite() { format!("{v:.5}") } else { "null".into() };
+        scores = format!(
+            ",\n  \"flip\": {},\n  \"flip_objects\": {},\n  \"psnr\": {},\n  \"psnr_objects\": {},\n  \"ssim\": {},\n  \"ssim_objects\": {}",
+            num(s.flip),
+            num(s.flip_masked),
+            num(s.psnr),
+            num(s.psnr_masked),
+            num(s.ssim),
+            num(s.ssim_masked)
+        );
+        println!(
+            "FLIP {:.4} (objects {:.4}), PSNR {:.2} dB, SSIM {:.4}",
+            s.flip, s.flip_masked, s.psnr, s.ssim
+        );
+        if let Some(path) = &args.heatmap {
+            let map = metrics::flip_heatmap(&reference, &rendered.image)?;
+            write_rgb8_png(reference.width, reference.height, map, path)?;
+            println!("wrote {}", path.display());
+        }
+    }
+    let m = &args.method;
+    let num = |v: f64| if v.is_finite() { format!("{v:.3}") } else { "null".into() };
+    let json = format!(
+        "{{\n  \"scene\": {:?},\n  \"method\": {:?},\n  \"technique\": \"{:?}\",\n  \"resolution\": {},\n  \"fresnel\": {:?},\n  \"dispersion\": {:?},\n  \"bounces\": {},\n  \"adapter\": {:?},\n  \"width\": {},\n  \"height\": {},\n  \"timed_frames\": {},\n  \"median_frame_ms\": {},\n  \"median_frame_ms_probes_off\": {},\n  \"frame_time_ratio\": {},\n  \"faces_per_frame\": {}{scores}\n}}\n",
+        args.scene.display().to_string(),
+        m.label(),
+        m.technique,
+        m.resolution.map_or("null".into(), |r| r.to_string()),
+        fresnel_name(m.fresnel),
+        dispersion_name(m.dispersion),
+        m.bounces,
+        rendered.adapter,
+        scene.camera.width,
+        scene.camera.height,
+        args.frames,
+        num(rendered.frame_ms),
+        num(rendered.frame_ms_probes_off),
+        num(rendered.frame_ms / rendered.frame_ms_probes_off),
+        rendered.faces_per_frame,
+    );
+    let json_path = args.json.clone().unwrap_or_else(|| args.out.with_extension("json"));
+    std::fs::write(&json_path, &json).map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
+    println!("wrote {}", json_path.display());
+    if args.frames > 0 {
+        println!(
+            "{}: {:.1} ms/frame, {:.1} ms with probes paused (×{:.2}), {}",
+            m.label(),
+            rendered.frame_ms,
+            rendered.frame_ms_probes_off,
+            rendered.frame_ms / rendered.frame_ms_probes_off,
+            rendered.adapter
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    cli::run_main(parse, &format!("{USAGE}\nmethod options:\n{METHOD_OPTIONS}"), run)
+}

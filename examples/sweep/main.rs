@@ -1,0 +1,231 @@
+//! The speed-vs-accuracy sweep: renders every canonical scene under many methods, scores each
+//! image against the committed Mitsuba reference (`reference/images/<scene>.exr`) and writes
+//! one CSV row per (scene, method): frame-time ratio (probes on ÷ probes paused, same run) and
+//! FLIP / PSNR / SSIM, whole image and inside the mirror/glass mask.
+//!
+//! ```text
+//! cargo run --all-features --example sweep -- [--scenes a,b] [--frames N] [--quick]
+//!     [--csv bench/results/accuracy.csv] [--record reference/images/expected.json]
+//!     [--noise-floor DIR] [--images DIR]
+//! ```
+//!
+//! `--record` writes the default method's scores, which the regression test
+//! (`tests/render/evaluation.rs`) holds each scene to. `--noise-floor DIR` also scores the
+//! references rendered with another seed (`DIR/<scene>.seed1.exr`) as a row of their own.
+//! `reference/chart.py` draws the chart from the CSV; `scripts/sweep.sh` runs both.
+
+#[path = "../common/cli.rs"]
+mod cli;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use bevy_prism::eval::method::{Dispersion, Method, dispersion_name, fresnel_name};
+use bevy_prism::eval::scene::SceneFile;
+use bevy_prism::eval::{metrics, read_exr, stage, write_rgb8_png};
+use bevy_prism::optics::{DispersionSampling, FresnelModel};
+
+/// The canonical scenes, in the order of the issue.
+const SCENES: [&str; 6] =
+    ["mirror_glass", "seed_scene", "glass_suzanne", "facing_mirrors", "near_mirror", "diamond"];
+
+const USAGE: &str = "usage: sweep [--scenes a,b] [--frames N] [--quick] [--csv FILE] [--record FILE] [--noise-floor DIR] [--images DIR]";
+
+struct Args {
+    scenes: Vec<String>,
+    frames: u32,
+    quick: bool,
+    csv: PathBuf,
+    record: Option<PathBuf>,
+    noise_floor: Option<PathBuf>,
+    images: Option<PathBuf>,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut args = Args {
+        scenes: SCENES.map(String::from).to_vec(),
+        frames: 5,
+        quick: false,
+        csv: PathBuf::from("bench/results/accuracy.csv"),
+        record: None,
+        noise_floor: None,
+        images: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        if flag == "--quick" {
+            args.quick = true;
+            continue;
+        }
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        match flag.as_str() {
+            "--scenes" => args.scenes = value.split(',').map(String::from).collect(),
+            "--frames" => {
+                args.frames =
+                    value.parse().ok().filter(|f| *f > 0).ok_or(format!("bad --frames {value:?}"))?
+            }
+            "--csv" => args.csv = value.into(),
+            "--record" => args.record = Some(value.into()),
+            "--noise-floor" => args.noise_floor = Some(value.into()),
+            "--images" => args.images = Some(value.into()),
+            other => return Err(format!("unknown option {other:?}")),
+        }
+    }
+    Ok(args)
+}
+
+/// The configurations: the seed report's method, Bevy's own materials, our default, and each
+/// knob turned on its own from the default.
+fn methods(height: u32, quick: bool) -> Vec<Method> {
+    let d = Method::default();
+    let mut list = vec![
+        Method::seed(height),
+        Method::standard(),
+        Method { name: "prism default (128², 4 bounces)".into(), ..d.clone() },
+    ];
+    if quick {
+        return list;
+    }
+    let knob = |name: String, m: Method| Method { name: format!("default, {name}"), ..m };
+    for r in [32, 64, 256] {
+        list.push(knob(format!("{r}² probes"), Method { resolution: Some(r), ..d.clone() }));
+    }
+    list.push(knob("Schlick Fresnel".into(), Method { fresnel: FresnelModel::Schlick, ..d.clone() }));
+    list.push(knob("ratio Fresnel".into(), Method { fresnel: FresnelModel::Ratio, ..d.clone() }));
+    list.push(knob("no dispersion".into(), Method { dispersion: Dispersion::Off, ..d.clone() }));
+    let spectral = Dispersion::On(DispersionSampling::Spectral(5));
+    list.push(knob("5 spectral samples".into(), Method { dispersion: spectral, ..d.clone() }));
+    for b in [1, 2, 8] {
+        list.push(knob(
+            format!("{b} bounce frame{}", if b > 1 { "s" } else { "" }),
+            Method { bounces: b, ..d.clone() },
+        ));
+    }
+    list
+}
+
+const HEADER: &str = "date,adapter,scene,method,technique,resolution,fresnel,dispersion,bounces,faces_per_frame,frame_ms,frame_ms_probes_off,frame_time_ratio,flip,flip_objects,psnr,psnr_objects,ssim,ssim_objects\n";
+
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.5}")
+    } else if v == f64::INFINITY {
+        "inf".into()
+    } else {
+        String::new()
+    }
+}
+
+/// The CSV's six score columns.
+fn score_columns(s: &metrics::Scores) -> String {
+    [s.flip, s.flip_masked, s.psnr, s.psnr_masked, s.ssim, s.ssim_masked].map(num).join(",")
+}
+
+fn today() -> String {
+    std::process::Command::new("date")
+        .arg("+%Y-%m-%d")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map_or_else(|| "unknown".into(), |s| s.trim().to_string())
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let assets = stage::default_assets_dir();
+    let root = assets.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let date = today();
+    let mut csv = String::from(HEADER);
+    let mut record = String::from("{\n");
+    let mut adapter = String::from("unknown");
+    for (si, name) in args.scenes.iter().enumerate() {
+        let scene = SceneFile::load(assets.join(format!("scenes/{name}.json")), &assets)?;
+        let reference = read_exr(root.join(format!("reference/images/{name}.exr")))?;
+        let mask = stage::object_mask(&scene, &assets)?;
+        if let Some(dir) = &args.noise_floor {
+            let other = read_exr(dir.join(format!("{name}.seed1.exr")))?;
+            let s = metrics::score(&reference, &other, &mask)?;
+            println!(
+                "{name}: Mitsuba noise floor (seed 0 vs seed 1) FLIP {:.4}, objects {:.4}",
+                s.flip, s.flip_masked
+            );
+            writeln!(
+                csv,
+                "{date},Mitsuba 3.9.1 scalar_rgb,{name},Mitsuba seed 1 (noise floor),Mitsuba,,,,,,,,,{}",
+                score_columns(&s)
+            )
+            .unwrap();
+        }
+        for method in methods(scene.camera.height, args.quick) {
+            let r = stage::render(&scene, &method, &assets, args.frames)?;
+            adapter = r.adapter.clone();
+            let s = metrics::score(&reference, &r.image, &mask)?;
+            let ratio = r.frame_ms / r.frame_ms_probes_off;
+            println!(
+                "{name:>15} | {:<36} | {:7.1} ms ×{:5.2} | FLIP {:.4} objects {:.4} | PSNR {:5.2} | SSIM {:.4}",
+                method.label(),
+                r.frame_ms,
+                ratio,
+                s.flip,
+                s.flip_masked,
+                s.psnr,
+                s.ssim
+            );
+            writeln!(
+                csv,
+                "{date},\"{}\",{name},\"{}\",{:?},{},{},{},{},{},{:.3},{:.3},{:.4},{}",
+                r.adapter.replace('"', "'"),
+                method.label(),
+                method.technique,
+                method.resolution.map_or(String::new(), |v| v.to_string()),
+                fresnel_name(method.fresnel),
+                dispersion_name(method.dispersion),
+                method.bounces,
+                r.faces_per_frame,
+                r.frame_ms,
+                r.frame_ms_probes_off,
+                ratio,
+                score_columns(&s)
+            )
+            .unwrap();
+            if let Some(dir) = &args.images {
+                let stem = method.label().replace([' ', '²', '+'], "_");
+                r.image.save_png(dir.join(format!("{name}.{stem}.png"))).map_err(|e| e.to_string())?;
+                let heat = metrics::flip_heatmap(&reference, &r.image)?;
+                write_rgb8_png(
+                    reference.width,
+                    reference.height,
+                    heat,
+                    dir.join(format!("{name}.{stem}.flip.png")),
+                )?;
+            }
+            if method.name.starts_with("prism default") {
+                let comma = if si + 1 < args.scenes.len() { "," } else { "" };
+                writeln!(
+                    record,
+                    "  \"{name}\": {{ \"flip\": {:.5}, \"flip_objects\": {:.5}, \"method\": \"{}\", \"adapter\": \"{}\", \"date\": \"{date}\" }}{comma}",
+                    s.flip,
+                    s.flip_masked,
+                    method.label(),
+                    r.adapter
+                )
+                .unwrap();
+            }
+        }
+    }
+    record.push_str("}\n");
+    if let Some(dir) = args.csv.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    std::fs::write(&args.csv, csv).map_err(|e| format!("cannot write {}: {e}", args.csv.display()))?;
+    println!("wrote {} ({adapter})", args.csv.display());
+    if let Some(path) = &args.record {
+        std::fs::write(path, record).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    cli::run_main(parse, USAGE, run)
+}

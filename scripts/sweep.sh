@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The speed-vs-accuracy sweep: every canonical scene under every method, scored against the
+# committed Mitsuba references; writes bench/results/accuracy-<date>.csv and .png, and records
+# the default method's FLIP for the regression test. Run it on an otherwise idle machine.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/xdg-runtime}"
+mkdir -p "$XDG_RUNTIME_DIR"
+VENV="${PRISM_REF_VENV:-/var/tmp/prism-ref-venv}"
+if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install -q -r reference/requirements.txt
+fi
+DATE="$(date +%Y-%m-%d)"
+EXTRA=()
+[ -d /var/tmp/prism-seed1 ] && EXTRA+=(--noise-floor /var/tmp/prism-seed1)
+cargo run --locked --all-features --example sweep -- \
+    --csv "bench/results/accuracy-$DATE.csv" --record reference/images/expected.json "${EXTRA[@]}" "$@"
+"$VENV/bin/python" reference/chart.py "bench/results/accuracy-$DATE.csv" "bench/results/accuracy-$DATE.png"

@@ -1,0 +1,199 @@
+//! The method under test: which technique draws mirrors and dielectrics, and every knob it has.
+//! One [`Method`] is one point of the speed-vs-accuracy chart.
+
+use crate::optics::{DispersionSampling, FresnelModel};
+
+/// How mirrors and dielectrics are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Technique {
+    /// [`RefractiveMaterial`](crate::RefractiveMaterial) with a [`ReflectionProbe`](crate::ReflectionProbe) per object.
+    Prism,
+    /// What a Bevy user gets without this crate: `StandardMaterial` (a metallic mirror, or
+    /// specular transmission) lit by a static `EnvironmentMapLight` made from the skybox; no
+    /// probes.
+    Standard,
+}
+
+/// Dispersion setting of dielectrics that have an Abbe number.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dispersion {
+    /// One IOR for all channels (the Abbe number is ignored).
+    Off,
+    /// As the material says.
+    On(DispersionSampling),
+}
+
+/// A configuration of the renderer under test.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Method {
+    /// Technique.
+    pub technique: Technique,
+    /// Probe face resolution for every object (`None`: the scene's per-object value, else
+    /// [`DEFAULT_RESOLUTION`]).
+    pub resolution: Option<u32>,
+    /// Fresnel formula.
+    pub fresnel: FresnelModel,
+    /// Dispersion.
+    pub dispersion: Dispersion,
+    /// Frames the probes capture before the image is taken: `n` frames give `n` generations
+    /// of reflections of reflections (probes see each other's previous frame).
+    pub bounces: u32,
+    /// A name for tables; [`label`](Self::label) describes the knobs when empty.
+    pub name: String,
+}
+
+/// Probe face resolution when neither the method nor the scene sets one.
+pub const DEFAULT_RESOLUTION: u32 = 128;
+
+impl Default for Method {
+    /// bevy_prism's defaults: 128² probes, exact Fresnel, per-channel dispersion, 4 bounces.
+    fn default() -> Self {
+        Self {
+            technique: Technique::Prism,
+            resolution: None,
+            fresnel: FresnelModel::Exact,
+            dispersion: Dispersion::On(DispersionSampling::PerChannel),
+            bounces: 4,
+            name: String::new(),
+        }
+    }
+}
+
+impl Method {
+    /// The seed report's method: a plain cubemap lookup from the object centre, the `1 − N·V`
+    /// Fresnel ratio, single refraction with per-channel dispersion, all faces every frame at
+    /// the full resolution of the view (`full_resolution`: the image height as a power of two).
+    pub fn seed(full_resolution: u32) -> Self {
+        Self {
+            resolution: Some(full_resolution.next_power_of_two()),
+            fresnel: FresnelModel::Ratio,
+            name: "seed report".into(),
+            ..Self::default()
+        }
+    }
+
+    /// Bevy's own materials with a static environment light (see [`Technique::Standard`]).
+    pub fn standard() -> Self {
+        Self {
+            technique: Technique::Standard,
+            bounces: 0,
+            name: "Bevy StandardMaterial + env light".into(),
+            ..Self::default()
+        }
+    }
+
+    /// A short description of the configuration.
+    pub fn label(&self) -> String {
+        if !self.name.is_empty() {
+            return self.name.clone();
+        }
+        let res = self.resolution.map_or_else(|| "scene res".to_string(), |r| format!("{r}²"));
+        format!(
+            "prism {res} {} {} {}b",
+            fresnel_name(self.fresnel),
+            dispersion_name(self.dispersion),
+            self.bounces
+        )
+    }
+
+    /// Applies one command-line option (`--technique`, `--resolution`, `--fresnel`,
+    /// `--dispersion`, `--bounces`); `Ok(false)` if `flag` is not a method option.
+    pub fn set_option(&mut self, flag: &str, value: &str) -> Result<bool, String> {
+        let positive = || value.parse::<u32>().ok().filter(|v| *v > 0);
+        match flag {
+            "--technique" => {
+                *self = match value {
+                    "prism" => Self { technique: Technique::Prism, ..self.clone() },
+                    "standard" => Self::standard(),
+                    "seed" => Self::seed(self.resolution.unwrap_or(256)),
+                    _ => return Err(format!("--technique {value:?}: expected prism, standard or seed")),
+                }
+            }
+            "--resolution" => {
+                self.resolution =
+                    Some(positive().ok_or(format!("--resolution {value:?}: expected a positive integer"))?)
+            }
+            "--fresnel" => {
+                self.fresnel = match value {
+                    "exact" => FresnelModel::Exact,
+                    "schlick" => FresnelModel::Schlick,
+                    "ratio" => FresnelModel::Ratio,
+                    _ => return Err(format!("--fresnel {value:?}: expected exact, schlick or ratio")),
+                }
+            }
+            "--dispersion" => self.dispersion = parse_dispersion(value)?,
+            "--bounces" => {
+                self.bounces =
+                    value.parse().map_err(|_| format!("--bounces {value:?}: expected an integer >= 0"))?
+            }
+            _ => return Ok(false),
+        }
+        if flag != "--technique" {
+            self.name.clear();
+        }
+        Ok(true)
+    }
+}
+
+/// Help text for the method options.
+pub const METHOD_OPTIONS: &str =
+    "  --technique prism|standard|seed   method (seed: the seed report's; standard: Bevy's StandardMaterial)
+  --resolution N                    probe face resolution (default: the scene's, else 128)
+  --fresnel exact|schlick|ratio     Fresnel formula (default exact)
+  --dispersion off|channels|spectral:N   dispersion sampling (default channels)
+  --bounces N                       frames the probes capture before the image (default 4)";
+
+fn parse_dispersion(value: &str) -> Result<Dispersion, String> {
+    Ok(match value {
+        "off" => Dispersion::Off,
+        "channels" => Dispersion::On(DispersionSampling::PerChannel),
+        _ => match value.strip_prefix("spectral:").and_then(|n| n.parse::<u32>().ok()) {
+            Some(n) if (2..=9).contains(&n) => Dispersion::On(DispersionSampling::Spectral(n)),
+            _ => {
+                return Err(format!(
+                    "--dispersion {value:?}: expected off, channels or spectral:N with N in 2..=9"
+                ));
+            }
+        },
+    })
+}
+
+/// `exact`, `schlick` or `ratio`.
+pub fn fresnel_name(f: FresnelModel) -> &'static str {
+    match f {
+        FresnelModel::Exact => "exact",
+        FresnelModel::Schlick => "schlick",
+        FresnelModel::Ratio => "ratio",
+    }
+}
+
+/// `off`, `channels` or `spectral:N`.
+pub fn dispersion_name(d: Dispersion) -> String {
+    match d {
+        Dispersion::Off => "off".into(),
+        Dispersion::On(DispersionSampling::PerChannel) => "channels".into(),
+        Dispersion::On(DispersionSampling::Spectral(n)) => format!("spectral:{n}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options() {
+        let mut m = Method::default();
+        assert!(m.set_option("--resolution", "64").unwrap());
+        assert!(m.set_option("--fresnel", "schlick").unwrap());
+        assert!(m.set_option("--dispersion", "spectral:5").unwrap());
+        assert!(m.set_option("--bounces", "1").unwrap());
+        assert!(!m.set_option("--out", "x.png").unwrap());
+        assert_eq!(m.label(), "prism 64² schlick spectral:5 1b");
+        assert!(m.set_option("--dispersion", "spectral:12").unwrap_err().contains("spectral:12"));
+        assert!(m.set_option("--resolution", "0").unwrap_err().contains("--resolution"));
+        assert!(m.set_option("--technique", "seed").unwrap());
+        assert_eq!((m.fresnel, m.resolution), (FresnelModel::Ratio, Some(64)));
+        assert!(m.set_option("--technique", "standard").unwrap());
+        assert_eq!(m.technique, Technique::Standard);
+    }
+}

@@ -1,0 +1,263 @@
+//! Image error metrics, over the whole image or inside a mask.
+//!
+//! All three compare what a user would see without tone mapping: linear values clamped to
+//! `[0, 1]` and sRGB-encoded (as the PNGs the tools write).
+//! - **PSNR** `10 log10(1 / MSE)` over the three encoded channels (infinite for equal images).
+//! - **SSIM** (Wang et al. 2004, "Image quality assessment: from error visibility to
+//!   structural similarity") on Rec. 709 luma, 11×11 Gaussian window with σ = 1.5,
+//!   `K1 = 0.01`, `K2 = 0.03`; the mean of the SSIM map.
+//! - **FLIP** (Andersson et al. 2020, "FLIP: A Difference Evaluator for Alternating Images"),
+//!   LDR-FLIP from NVIDIA's reference implementation (the `nv-flip` crate) at its default 67
+//!   pixels per degree; the mean of the error map (0: identical, 1: maximal).
+
+use crate::headless::LinearImage;
+
+/// Scores of a test image against a reference, whole image and inside a mask.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scores {
+    /// Mean FLIP over the image.
+    pub flip: f64,
+    /// Mean FLIP inside the mask (NaN for an empty mask).
+    pub flip_masked: f64,
+    /// PSNR over the image, dB.
+    pub psnr: f64,
+    /// PSNR inside the mask, dB.
+    pub psnr_masked: f64,
+    /// Mean SSIM over the image.
+    pub ssim: f64,
+    /// Mean SSIM inside the mask.
+    pub ssim_masked: f64,
+}
+
+/// Scores `test` against `reference`; `mask` selects the masked pixels (row-major).
+pub fn score(reference: &LinearImage, test: &LinearImage, mask: &[bool]) -> Result<Scores, String> {
+    check_sizes(reference, test)?;
+    if mask.len() != reference.pixels.len() {
+        return Err(format!("mask has {} pixels, the images {}", mask.len(), reference.pixels.len()));
+    }
+    let all = vec![true; mask.len()];
+    let flip = flip_map(reference, test)?;
+    let ssim = ssim_map(reference, test)?;
+    Ok(Scores {
+        flip: masked_mean(&flip, &all),
+        flip_masked: masked_mean(&flip, mask),
+        psnr: psnr(reference, test, &all)?,
+        psnr_masked: psnr(reference, test, mask)?,
+        ssim: masked_mean(&ssim, &all),
+        ssim_masked: masked_mean(&ssim, mask),
+    })
+}
+
+fn check_sizes(a: &LinearImage, b: &LinearImage) -> Result<(), String> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(format!("image sizes differ: {}×{} and {}×{}", a.width, a.height, b.width, b.height));
+    }
+    Ok(())
+}
+
+/// sRGB encoding of a linear value, clamped to `[0, 1]`.
+pub fn encode(linear: f32) -> f32 {
+    let c = if linear.is_nan() { 0.0 } else { linear.clamp(0.0, 1.0) };
+    if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// The image as 8-bit sRGB RGB triples.
+pub fn to_srgb8(image: &LinearImage) -> Vec<u8> {
+    image.pixels.iter().flat_map(|p| [p.x, p.y, p.z].map(|c| (encode(c) * 255.0 + 0.5) as u8)).collect()
+}
+
+/// Mean of `values` where `mask` is set; NaN if none is.
+pub fn masked_mean(values: &[f32], mask: &[bool]) -> f64 {
+    let (sum, n) = values
+        .iter()
+        .zip(mask)
+        .filter(|(_, m)| **m)
+        .fold((0.0f64, 0usize), |(s, n), (v, _)| (s + *v as f64, n + 1));
+    if n == 0 { f64::NAN } else { sum / n as f64 }
+}
+
+/// PSNR in dB of the sRGB-encoded images inside `mask` (infinite when they are equal there).
+pub fn psnr(reference: &LinearImage, test: &LinearImage, mask: &[bool]) -> Result<f64, String> {
+    check_sizes(reference, test)?;
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for ((a, b), m) in reference.pixels.iter().zip(&test.pixels).zip(mask) {
+        if *m {
+            for (x, y) in [(a.x, b.x), (a.y, b.y), (a.z, b.z)] {
+                let d = (encode(x) - encode(y)) as f64;
+                sum += d * d;
+                n += 1;
+            }
+        }
+    }
+    if n == 0 {
+        return Ok(f64::NAN);
+    }
+    let mse = sum / n as f64;
+    Ok(if mse == 0.0 { f64::INFINITY } else { 10.0 * (1.0 / mse).log10() })
+}
+
+fn luma(image: &LinearImage) -> Vec<f32> {
+    image.pixels.iter().map(|p| 0.2126 * encode(p.x) + 0.7152 * encode(p.y) + 0.0722 * encode(p.z)).collect()
+}
+
+/// Per-pixel SSIM map of the images' luma (window clipped at the borders).
+pub fn ssim_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>, String> {
+    check_sizes(reference, test)?;
+    const RADIUS: i32 = 5;
+    const SIGMA: f32 = 1.5;
+    const C1: f32 = 0.01 * 0.01;
+    const C2: f32 = 0.03 * 0.03;
+    let (w, h) = (reference.width as i32, reference.height as i32);
+    let (x, y) = (luma(reference), luma(test));
+    let kernel: Vec<f32> =
+        (-RADIUS..=RADIUS).map(|i| (-(i * i) as f32 / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    // Separable Gaussian blur of a field, normalised by the kernel weight inside the image.
+    let blur = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
+        let mut rows = vec![0.0; (w * h) as usize];
+        for py in 0..h {
+            for px in 0..w {
+                let (mut s, mut k) = (0.0, 0.0);
+                for (j, g) in kernel.iter().enumerate() {
+                    let qx = px + j as i32 - RADIUS;
+                    if (0..w).contains(&qx) {
+                        s += g * f((py * w + qx) as usize);
+                        k += g;
+                    }
+                }
+                rows[(py * w + px) as usize] = s / k;
+            }
+        }
+        let mut out = vec![0.0; (w * h) as usize];
+        for py in 0..h {
+            for px in 0..w {
+                let (mut s, mut k) = (0.0, 0.0);
+                for (j, g) in kernel.iter().enumerate() {
+                    let qy = py + j as i32 - RADIUS;
+                    if (0..h).contains(&qy) {
+                        s += g * rows[(qy * w + px) as usize];
+                        k += g;
+                    }
+                }
+                out[(py * w + px) as usize] = s / k;
+            }
+        }
+        out
+    };
+    let mx = blur(&|i| x[i]);
+    let my = blur(&|i| y[i]);
+    let mxx = blur(&|i| x[i] * x[i]);
+    let myy = blur(&|i| y[i] * y[i]);
+    let mxy = blur(&|i| x[i] * y[i]);
+    Ok((0..(w * h) as usize)
+        .map(|i| {
+            let (vx, vy, cov) = (mxx[i] - mx[i] * mx[i], myy[i] - my[i] * my[i], mxy[i] - mx[i] * my[i]);
+            ((2.0 * mx[i] * my[i] + C1) * (2.0 * cov + C2))
+                / ((mx[i] * mx[i] + my[i] * my[i] + C1) * (vx.max(0.0) + vy.max(0.0) + C2))
+        })
+        .collect())
+}
+
+/// Per-pixel LDR-FLIP error map (row-major, values in `[0, 1]`).
+pub fn flip_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>, String> {
+    Ok(flip_image(reference, test)?.to_vec())
+}
+
+/// The FLIP error map as a viewable image (NVIDIA's magma colour map), RGB8 row-major.
+pub fn flip_heatmap(reference: &LinearImage, test: &LinearImage) -> Result<Vec<u8>, String> {
+    Ok(flip_image(reference, test)?.apply_color_lut(&nv_flip::magma_lut()).to_vec())
+}
+
+fn flip_image(reference: &LinearImage, test: &LinearImage) -> Result<nv_flip::FlipImageFloat, String> {
+    check_sizes(reference, test)?;
+    let (w, h) = (reference.width, reference.height);
+    let a = nv_flip::FlipImageRgb8::with_data(w, h, &to_srgb8(reference));
+    let b = nv_flip::FlipImageRgb8::with_data(w, h, &to_srgb8(test));
+    Ok(nv_flip::flip(a, b, nv_flip::DEFAULT_PIXELS_PER_DEGREE))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bevy::math::Vec4;
+
+    fn image(w: u32, h: u32, f: impl Fn(u32, u32) -> f32) -> LinearImage {
+        let pixels = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| Vec4::splat(f(x, y)).with_w(1.0))
+            .collect();
+        LinearImage { width: w, height: h, pixels }
+    }
+
+    /// A 64² image with structure: a smooth ramp and a checker of 8-pixel squares.
+    fn textured() -> LinearImage {
+        image(64, 64, |x, y| 0.2 + 0.3 * x as f32 / 63.0 + if (x / 8 + y / 8) % 2 == 0 { 0.3 } else { 0.0 })
+    }
+
+    #[test]
+    fn identical_images_score_perfectly() {
+        let a = textured();
+        let s = score(&a, &a, &vec![true; a.pixels.len()]).unwrap();
+        assert_eq!(s.psnr, f64::INFINITY);
+        assert!((s.ssim - 1.0).abs() < 1e-6, "{}", s.ssim);
+        assert_eq!(s.flip, 0.0);
+    }
+
+    #[test]
+    fn psnr_of_a_known_offset() {
+        // Encoded 0.5 and 0.6 (pick linear values that encode exactly to them).
+        let lin = |e: f32| ((e + 0.055) / 1.055).powf(2.4);
+        let a = image(8, 8, |_, _| lin(0.5));
+        let b = image(8, 8, |_, _| lin(0.6));
+        let p = psnr(&a, &b, &[true; 64]).unwrap();
+        assert!((p - 20.0).abs() < 1e-3, "{p}"); // 10 log10(1 / 0.1²)
+    }
+
+    #[test]
+    fn ssim_of_constant_images_is_the_luminance_term() {
+        let lin = |e: f32| ((e + 0.055) / 1.055).powf(2.4);
+        let (a, b) = (0.3f32, 0.7f32);
+        let s = ssim_map(&image(16, 16, |_, _| lin(a)), &image(16, 16, |_, _| lin(b))).unwrap();
+        let c1 = 1e-4;
+        let expected = (2.0 * a * b + c1) / (a * a + b * b + c1);
+        assert!(s.iter().all(|v| (v - expected).abs() < 1e-4), "{} vs {expected}", s[0]);
+    }
+
+    #[test]
+    fn ssim_falls_with_structure_lost() {
+        let a = textured();
+        let flat = image(64, 64, |_, _| 0.45);
+        let noisy = image(64, 64, |x, y| {
+            let base = a.get(x, y).x;
+            base + if (x * 7 + y * 13) % 5 == 0 { 0.1 } else { 0.0 }
+        });
+        let s_noisy = masked_mean(&ssim_map(&a, &noisy).unwrap(), &[true; 4096]);
+        let s_flat = masked_mean(&ssim_map(&a, &flat).unwrap(), &[true; 4096]);
+        assert!(s_noisy < 0.99 && s_flat < s_noisy, "noisy {s_noisy}, flat {s_flat}");
+    }
+
+    #[test]
+    fn flip_grows_with_the_difference_and_is_maximal_for_black_and_white() {
+        let a = textured();
+        let all = [true; 4096];
+        let mean = |b: &LinearImage| masked_mean(&flip_map(&a, b).unwrap(), &all);
+        let small = mean(&image(64, 64, |x, y| a.get(x, y).x * 1.05));
+        let large = mean(&image(64, 64, |x, y| a.get(x, y).x * 1.6));
+        assert!(small > 0.0 && small < 0.1 && large > 2.0 * small, "{small} {large}");
+        let black = image(64, 64, |_, _| 0.0);
+        let white = image(64, 64, |_, _| 1.0);
+        let bw = masked_mean(&flip_map(&black, &white).unwrap(), &all);
+        assert!(bw > 0.9, "black vs white {bw}");
+    }
+
+    #[test]
+    fn masks_select_pixels() {
+        let a = image(8, 8, |_, _| 0.5);
+        let b = image(8, 8, |x, _| if x < 4 { 0.5 } else { 0.9 });
+        let left: Vec<bool> = (0..64).map(|i| i % 8 < 4).collect();
+        let right: Vec<bool> = left.iter().map(|m| !m).collect();
+        assert_eq!(psnr(&a, &b, &left).unwrap(), f64::INFINITY);
+        assert!(psnr(&a, &b, &right).unwrap() < 20.0);
+        assert!(psnr(&a, &b, &[false; 64]).unwrap().is_nan());
+        assert!(score(&a, &b, &[true; 3]).unwrap_err().contains("mask"));
+    }
+}

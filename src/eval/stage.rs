@@ -1,0 +1,384 @@
+//! Puts a [`SceneFile`] on a [`HeadlessRenderer`] with a [`Method`], renders it, and times it.
+//!
+//! Calibration, so that a pixel means the same in bevy_prism and Mitsuba: the camera's
+//! exposure is 1 (`ev100 = −log2 1.2`), the skybox brightness is the environment's intensity,
+//! emissive objects are unlit `StandardMaterial`s whose base colour is their radiance, and the
+//! view target is linear `Rgba16Float` without tone mapping or MSAA.
+
+use core::time::Duration;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use bevy::asset::{LoadState, RenderAssetUsages};
+use bevy::camera::Exposure;
+use bevy::core_pipeline::Skybox;
+use bevy::gltf::GltfAssetLabel;
+use bevy::image::{CompressedImageFormats, ImageSampler, ImageType};
+use bevy::light::EnvironmentMapLight;
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+
+use super::method::{Dispersion, Method, Technique};
+use super::scene::{Environment, MaterialDesc, SceneFile, Shape, checker_tiles};
+use crate::headless::{HeadlessRenderer, LinearImage};
+use crate::probe::{ProbeStats, ProbeUpdate};
+use crate::skybox::{equirect_to_cubemap, equirect_to_environment_light};
+use crate::{ReflectionProbe, RefractiveMaterial};
+
+/// Face size of the environment cubemap (a 512×256 HDRI has 128 texels per 90° at the equator).
+pub const SKY_FACE_SIZE: u32 = 256;
+
+/// Exposure value that makes Bevy's camera exposure exactly 1.
+pub fn unit_exposure() -> Exposure {
+    Exposure { ev100: -1.2f32.log2() }
+}
+
+/// A scene on a renderer.
+pub struct Staged {
+    /// The renderer.
+    pub renderer: HeadlessRenderer,
+    /// Probes, one per mirror or dielectric (none for [`Technique::Standard`]).
+    pub probes: Vec<Entity>,
+    /// The camera.
+    pub camera: Entity,
+}
+
+/// What one rendering of a scene produced.
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    /// The linear image.
+    pub image: LinearImage,
+    /// Median frame time with the probes updating, in ms.
+    pub frame_ms: f64,
+    /// Median frame time of the same scene with the probes paused, same run, in ms.
+    pub frame_ms_probes_off: f64,
+    /// Capture faces rendered per frame.
+    pub faces_per_frame: u32,
+    /// The adapter.
+    pub adapter: String,
+}
+
+/// Loads the equirectangular HDRI at `path` (clamped to `[0, clamp]`) as an `Rgba32Float` image.
+pub fn load_hdri(path: &Path, clamp: Option<f32>) -> Result<Image, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("exr").to_string();
+    let mut image = Image::from_buffer(
+        &bytes,
+        ImageType::Extension(&ext),
+        CompressedImageFormats::NONE,
+        false,
+        ImageSampler::Default,
+        RenderAssetUsages::default(),
+    )
+    .map_err(|e| format!("cannot decode {}: {e}", path.display()))?;
+    if let (Some(max), Some(data)) = (clamp, image.data.as_mut()) {
+        for chunk in data.chunks_exact_mut(16) {
+            for c in chunk[..12].chunks_exact_mut(4) {
+                let v = f32::from_le_bytes(c.try_into().unwrap());
+                c.copy_from_slice(&v.min(max).to_le_bytes());
+            }
+        }
+    }
+    Ok(image)
+}
+
+/// Spawns `scene` with `method` on a new renderer whose asset server reads `assets`, the
+/// folder scene paths are relative to. Probes start paused: [`render`] starts them once everything has loaded.
+pub fn stage(scene: &SceneFile, method: &Method, assets: &Path) -> Result<Staged, String> {
+    let cam = &scene.camera;
+    let mut r = HeadlessRenderer::with_asset_folder(cam.width, cam.height, assets);
+    let camera_bundle = r.main_camera();
+    let world = r.world_mut();
+    // The environment (sky or env light) is the only light, as in the path tracer.
+    world.insert_resource(GlobalAmbientLight::NONE);
+
+    let mut camera = world.spawn((
+        camera_bundle,
+        scene.camera_transform(),
+        Projection::Perspective(PerspectiveProjection {
+            fov: cam.fov_deg.to_radians(),
+            aspect_ratio: cam.width as f32 / cam.height as f32,
+            near: 0.01,
+            ..default()
+        }),
+        unit_exposure(),
+    ));
+    let camera_id = camera.id();
+    match &scene.environment {
+        Environment::Color(c) => {
+            camera.insert(Camera {
+                clear_color: ClearColorConfig::Custom(LinearRgba::rgb(c[0], c[1], c[2]).into()),
+                ..default()
+            });
+        }
+        Environment::Hdri(h) => {
+            let source = load_hdri(&assets.join(&h.file), h.clamp)?;
+            let (cube, _) = equirect_to_cubemap(&source, SKY_FACE_SIZE)?;
+            let light = if method.technique == Technique::Standard {
+                Some(equirect_to_environment_light(&source, SKY_FACE_SIZE)?)
+            } else {
+                None
+            };
+            let rotation = Quat::from_rotation_y(h.rotation_deg.to_radians());
+            let mut images = world.resource_mut::<Assets<Image>>();
+            let skybox = Skybox { image: Some(images.add(cube)), brightness: h.intensity, rotation };
+            let light = light.map(|(diffuse, specular)| EnvironmentMapLight {
+                diffuse_map: images.add(diffuse),
+                specular_map: images.add(specular),
+                intensity: h.intensity,
+                rotation,
+                ..default()
+            });
+            let mut camera = world.entity_mut(camera_id);
+            camera.insert(skybox);
+            if let Some(light) = light {
+                camera.insert(light);
+            }
+        }
+    }
+
+    let mut probes = Vec::new();
+    for (i, object) in scene.objects.iter().enumerate() {
+        let transform = object.transform();
+        if let MaterialDesc::Checker { a, b, tiles } = &object.material {
+            let Shape::Plane { size } = object.shape else { unreachable!("checked by SceneFile::check") };
+            for (quads, colour) in checker_tiles(size, *tiles).into_iter().zip([a, b]) {
+                let mesh = world.resource_mut::<Assets<Mesh>>().add(quads_mesh(&quads));
+                let material = world.resource_mut::<Assets<StandardMaterial>>().add(emissive(*colour));
+                world.spawn((Mesh3d(mesh), MeshMaterial3d(material), transform));
+            }
+            continue;
+        }
+        let mesh = match &object.shape {
+            Shape::Sphere { radius } => {
+                world.resource_mut::<Assets<Mesh>>().add(Sphere::new(*radius).mesh().uv(128, 64))
+            }
+            Shape::Box { size } => {
+                world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(size[0], size[1], size[2]))
+            }
+            Shape::Plane { size } => world
+                .resource_mut::<Assets<Mesh>>()
+                .add(Plane3d::new(Vec3::Y, Vec2::new(size[0] / 2.0, size[1] / 2.0)).mesh()),
+            Shape::Mesh { file, mesh } => world.resource::<AssetServer>().load(
+                GltfAssetLabel::Primitive { mesh: *mesh, primitive: 0 }.from_asset(file.replace('\\', "/")),
+            ),
+        };
+        let id = world.spawn((Mesh3d(mesh), transform, Name::new(object.label(i)))).id();
+        match (&object.material, method.technique) {
+            (MaterialDesc::Emissive { color }, _) => {
+                let material = world.resource_mut::<Assets<StandardMaterial>>().add(emissive(*color));
+                world.entity_mut(id).insert(MeshMaterial3d(material));
+            }
+            (MaterialDesc::Checker { .. }, _) => unreachable!("handled above"),
+            (m, Technique::Prism) => {
+                let material = refractive(m, method);
+                let handle = world.resource_mut::<Assets<RefractiveMaterial>>().add(material);
+                let desc = object.probe.clone().unwrap_or_default();
+                let resolution =
+                    method.resolution.or(desc.resolution).unwrap_or(super::method::DEFAULT_RESOLUTION);
+                world.entity_mut(id).insert((
+                    MeshMaterial3d(handle),
+                    ReflectionProbe {
+                        resolution,
+                        near: desc.near.unwrap_or(ReflectionProbe::default().near),
+                        update: ProbeUpdate::Paused,
+                        ..default()
+                    },
+                ));
+                probes.push(id);
+            }
+            (m, Technique::Standard) => {
+                let material = standard(m, &object.shape, object.transform().scale);
+                let handle = world.resource_mut::<Assets<StandardMaterial>>().add(material);
+                world.entity_mut(id).insert(MeshMaterial3d(handle));
+            }
+        }
+    }
+    Ok(Staged { renderer: r, probes, camera: camera_id })
+}
+
+fn emissive(c: [f32; 3]) -> StandardMaterial {
+    StandardMaterial { base_color: LinearRgba::rgb(c[0], c[1], c[2]).into(), unlit: true, ..default() }
+}
+
+fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
+    let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
+    match m {
+        MaterialDesc::Mirror { tint } => {
+            RefractiveMaterial { tint: rgb(tint), fresnel: method.fresnel, ..RefractiveMaterial::mirror() }
+        }
+        MaterialDesc::Dielectric { ior, abbe, tint } => {
+            let (abbe, dispersion) = match (abbe, method.dispersion) {
+                (Some(v), Dispersion::On(sampling)) => (*v, sampling),
+                _ => (f32::INFINITY, Default::default()),
+            };
+            RefractiveMaterial {
+                ior: *ior,
+                abbe,
+                dispersion,
+                tint: rgb(tint),
+                fresnel: method.fresnel,
+                ..RefractiveMaterial::glass()
+            }
+        }
+        _ => unreachable!("only optical materials"),
+    }
+}
+
+/// The closest `StandardMaterial`: a metallic mirror, or clear specular transmission with the
+/// reflectance of the IOR at normal incidence (`F0 = 0.16 · reflectance²` in Bevy).
+fn standard(m: &MaterialDesc, shape: &Shape, scale: Vec3) -> StandardMaterial {
+    let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
+    match m {
+        MaterialDesc::Mirror { tint } => {
+            StandardMaterial { base_color: rgb(tint), metallic: 1.0, perceptual_roughness: 0.0, ..default() }
+        }
+        MaterialDesc::Dielectric { ior, tint, .. } => {
+            let f0 = ((ior - 1.0) / (ior + 1.0)).powi(2);
+            let thickness = match shape {
+                Shape::Sphere { radius } => 2.0 * radius,
+                Shape::Box { size } => size[0].min(size[1]).min(size[2]),
+                _ => 1.0,
+            } * scale.min_element();
+            StandardMaterial {
+                base_color: rgb(tint),
+                metallic: 0.0,
+                perceptual_roughness: 0.0,
+                reflectance: (f0 / 0.16).sqrt().min(1.0),
+                specular_transmission: 1.0,
+                diffuse_transmission: 0.0,
+                ior: *ior,
+                thickness,
+                ..default()
+            }
+        }
+        _ => unreachable!("only optical materials"),
+    }
+}
+
+fn quads_mesh(quads: &[[Vec3; 4]]) -> Mesh {
+    let positions: Vec<[f32; 3]> = quads.iter().flat_map(|q| q.map(|v| v.to_array())).collect();
+    let n = positions.len();
+    let indices: Vec<u32> =
+        (0..quads.len() as u32).flat_map(|q| [0, 1, 2, 0, 2, 3].map(|i| 4 * q + i)).collect();
+    Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+        .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![[0.0, 1.0, 0.0]; n])
+        .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, vec![[0.0, 0.0]; n])
+        .with_inserted_indices(Indices::U32(indices))
+}
+
+impl Staged {
+    /// Steps until every mesh has loaded and every pipeline has compiled (at most `max_frames`);
+    /// an error names a mesh that failed to load.
+    pub fn wait_until_ready(&mut self, max_frames: u32) -> Result<(), String> {
+        for _ in 0..max_frames {
+            let world = self.renderer.world_mut();
+            let mut waiting = false;
+            let mut query = world.query::<(&Mesh3d, Option<&Name>)>();
+            let world = &*world;
+            let server = world.resource::<AssetServer>();
+            for (mesh, name) in query.iter(world) {
+                if let Some(LoadState::Failed(e)) = server.get_load_state(mesh.id()) {
+                    let name = name.map_or("a mesh".into(), |n| n.to_string());
+                    return Err(format!("{name}: cannot load its mesh: {e}"));
+                }
+                waiting |= world.resource::<Assets<Mesh>>().get(mesh.id()).is_none();
+            }
+            if !waiting {
+                self.renderer.settle(120);
+                return Ok(());
+            }
+            self.renderer.step(1);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Err(format!("the scene's meshes did not load within {max_frames} frames"))
+    }
+
+    /// Sets every probe's update mode.
+    pub fn set_probes(&mut self, update: ProbeUpdate) {
+        for &p in &self.probes.clone() {
+            if let Some(mut probe) = self.renderer.world_mut().get_mut::<ReflectionProbe>(p) {
+                probe.update = update;
+            }
+        }
+    }
+
+    /// Median wall-clock time of `frames` frames, in ms.
+    pub fn time_frames(&mut self, frames: u32) -> f64 {
+        let mut times: Vec<f64> = (0..frames.max(1))
+            .map(|_| {
+                let start = Instant::now();
+                self.renderer.step(1);
+                start.elapsed().as_secs_f64() * 1000.0
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    }
+}
+
+/// Renders `scene` with `method`: waits for meshes and pipelines, lets the probes capture for
+/// `method.bounces` frames, reads the image, then times `timed_frames` frames with the probes
+/// updating and as many with them paused (after one warm-up frame each).
+pub fn render(
+    scene: &SceneFile,
+    method: &Method,
+    assets: &Path,
+    timed_frames: u32,
+) -> Result<Rendered, String> {
+    let mut staged = stage(scene, method, assets)?;
+    staged.wait_until_ready(600)?;
+    staged.set_probes(ProbeUpdate::EveryFrame);
+    staged.renderer.step(method.bounces);
+    if method.bounces == 0 {
+        staged.renderer.step(1);
+    }
+    let image = staged.renderer.read_main_view().map_err(|e| e.to_string())?;
+    let (frame_ms, frame_ms_probes_off, faces_per_frame) = if timed_frames > 0 {
+        staged.renderer.step(1);
+        let on = staged.time_frames(timed_frames);
+        let faces = staged.renderer.world().resource::<ProbeStats>().faces_rendered;
+        staged.set_probes(ProbeUpdate::Paused);
+        staged.renderer.step(1);
+        (on, staged.time_frames(timed_frames), faces)
+    } else {
+        (f64::NAN, f64::NAN, staged.renderer.world().resource::<ProbeStats>().faces_rendered)
+    };
+    if let Some(exit) = staged.renderer.exit_requested() {
+        return Err(format!("the renderer stopped: {exit:?}"));
+    }
+    Ok(Rendered {
+        image,
+        frame_ms,
+        frame_ms_probes_off,
+        faces_per_frame,
+        adapter: staged.renderer.adapter_name(),
+    })
+}
+
+/// A mask of the pixels that see a mirror or dielectric directly (1) or not (0): the scene
+/// drawn with those objects unlit white and everything else black.
+pub fn object_mask(scene: &SceneFile, assets: &Path) -> Result<Vec<bool>, String> {
+    let mut masked = scene.clone();
+    masked.environment = Environment::Color([0.0; 3]);
+    for o in &mut masked.objects {
+        o.material = match o.material {
+            MaterialDesc::Mirror { .. } | MaterialDesc::Dielectric { .. } => {
+                MaterialDesc::Emissive { color: [1.0; 3] }
+            }
+            MaterialDesc::Checker { tiles, .. } => MaterialDesc::Checker { a: [0.0; 3], b: [0.0; 3], tiles },
+            MaterialDesc::Emissive { .. } => MaterialDesc::Emissive { color: [0.0; 3] },
+        };
+    }
+    let mut staged = stage(&masked, &Method::default(), assets)?;
+    staged.wait_until_ready(600)?;
+    staged.renderer.step(1);
+    let image = staged.renderer.read_main_view().map_err(|e| e.to_string())?;
+    Ok(image.pixels.iter().map(|p| p.x > 0.5).collect())
+}
+
+/// The crate's `assets/` folder (where the scene files and the files they name live).
+pub fn default_assets_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets")
+}
