@@ -85,7 +85,7 @@ def one_of(obj, path, variants):
 
 
 def vec3(v, path):
-    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)):
+    if not (isinstance(v, list) and len(v) == 3 and all(not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x) for x in v)):
         raise SceneError(f"{path}: expected three finite numbers, got {v!r}")
     return [float(x) for x in v]
 
@@ -97,8 +97,26 @@ def colour(v, path):
     return c
 
 
+def number(v, path):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise SceneError(f"{path}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def integer(v, path, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise SceneError(f"{path}: expected an integer in {lo}..={hi}, got {v!r}")
+    return v
+
+
+def pair(v, path):
+    if not (isinstance(v, list) and len(v) == 2):
+        raise SceneError(f"{path}: expected two numbers, got {v!r}")
+    return [positive(x, path) for x in v]
+
+
 def positive(v, path):
-    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
         raise SceneError(f"{path}: expected a positive number, got {v!r}")
     return float(v)
 
@@ -205,8 +223,11 @@ def load_environment(env, path):
     pixels = np.clip(np.array(bitmap), 0.0, None)
     if "clamp" in value:
         pixels = np.minimum(pixels, positive(value["clamp"], f"{path}.hdri.clamp"))
-    pixels = pixels * float(value.get("intensity", 1.0))
-    rotation = float(value.get("rotation_deg", 0.0))
+    intensity = number(value.get("intensity", 1.0), f"{path}.hdri.intensity")
+    if intensity < 0:
+        raise SceneError(f"{path}.hdri.intensity: {intensity} must be >= 0")
+    pixels = pixels * intensity
+    rotation = number(value.get("rotation_deg", 0.0), f"{path}.hdri.rotation_deg")
     return {
         "type": "envmap",
         "bitmap": mi.Bitmap(pixels.astype(np.float32)),
@@ -219,14 +240,24 @@ def build(scene, tmp, channel=None):
     """A Mitsuba scene dict; `channel` picks the per-channel IOR of dispersive dielectrics."""
     strict(scene, "scene", ["environment", "camera", "objects"], ["name", "description", "reference"])
     ref = strict(scene.get("reference", {}), "reference", [], ["spp", "max_depth"])
+    spp = integer(ref.get("spp", 1024), "reference.spp", 1, 1 << 24)
+    depth = integer(ref.get("max_depth", 32), "reference.max_depth", 1, 1024)
     cam = strict(scene["camera"], "camera", ["position", "target", "fov_deg", "width", "height"])
     fov = positive(cam["fov_deg"], "camera.fov_deg")
+    if fov >= 180:
+        raise SceneError(f"camera.fov_deg: {fov} must be in (0, 180)")
+    width = integer(cam["width"], "camera.width", 1, 4096)
+    height = integer(cam["height"], "camera.height", 1, 4096)
+    if vec3(cam["position"], "camera.position") == vec3(cam["target"], "camera.target"):
+        raise SceneError("camera.target: equals camera.position")
+    if not isinstance(scene["objects"], list):
+        raise SceneError("objects: expected a list")
     d = {
         "type": "scene",
         "integrator": {
             "type": "path",
-            "max_depth": int(ref.get("max_depth", 32)),
-            "rr_depth": int(ref.get("max_depth", 32)),
+            "max_depth": depth,
+            "rr_depth": depth,
             "hide_emitters": False,
         },
         "sensor": {
@@ -241,12 +272,12 @@ def build(scene, tmp, channel=None):
             ),
             "film": {
                 "type": "hdrfilm",
-                "width": int(cam["width"]),
-                "height": int(cam["height"]),
+                "width": width,
+                "height": height,
                 "pixel_format": "rgb",
                 "rfilter": {"type": "box"},
             },
-            "sampler": {"type": "multijitter", "sample_count": int(ref.get("spp", 1024))},
+            "sampler": {"type": "multijitter", "sample_count": spp},
         },
         "environment": load_environment(scene["environment"], "environment"),
     }
@@ -254,6 +285,12 @@ def build(scene, tmp, channel=None):
     for i, obj in enumerate(scene["objects"]):
         p = f"objects[{i}]"
         strict(obj, p, ["shape", "material"], ["name", "position", "rotation_deg", "scale", "probe"])
+        if obj.get("probe") is not None:  # bevy_prism's settings; checked so both sides refuse the same files
+            probe = strict(obj["probe"], f"{p}.probe", [], ["resolution", "near"])
+            if "resolution" in probe:
+                integer(probe["resolution"], f"{p}.probe.resolution", 1, 4096)
+            if "near" in probe:
+                positive(probe["near"], f"{p}.probe.near")
         to_world = transform_of(obj, p)
         shape, sv = one_of(obj["shape"], f"{p}.shape", ["sphere", "box", "plane", "mesh"])
         mat, mv = one_of(obj["material"], f"{p}.material", ["emissive", "checker", "mirror", "dielectric"])
@@ -262,7 +299,12 @@ def build(scene, tmp, channel=None):
                 raise SceneError(f"{p}.material.checker: only a plane shape can have a checker material")
             strict(mv, f"{p}.material.checker", ["a", "b", "tiles"])
             strict(sv, f"{p}.shape.plane", ["size"])
-            for j, quads in enumerate(checker_tiles(sv["size"], mv["tiles"])):
+            size = pair(sv["size"], f"{p}.shape.plane.size")
+            tiles = mv["tiles"]
+            if not (isinstance(tiles, list) and len(tiles) == 2):
+                raise SceneError(f"{p}.material.checker.tiles: expected two integers, got {tiles!r}")
+            tiles = [integer(t, f"{p}.material.checker.tiles", 1, 256) for t in tiles]
+            for j, quads in enumerate(checker_tiles(size, tiles)):
                 ply = os.path.join(tmp, f"object{i}_{j}.ply")
                 quads_ply(ply, quads)
                 c = colour(mv["ab"[j]], f"{p}.material.checker.{'ab'[j]}")
@@ -283,7 +325,7 @@ def build(scene, tmp, channel=None):
             s = {"type": "cube", "to_world": to_world @ T().scale(half)}
         elif shape == "plane":
             strict(sv, f"{p}.shape.plane", ["size"])
-            sx, sz = (positive(x, f"{p}.shape.plane.size") for x in sv["size"])
+            sx, sz = pair(sv["size"], f"{p}.shape.plane.size")
             # Mitsuba's rectangle is [-1, 1]^2 facing +Z; bevy's Plane3d faces +Y.
             s = {"type": "rectangle", "to_world": to_world @ T().rotate([1, 0, 0], -90) @ T().scale([sx / 2, sz / 2, 1])}
         else:
@@ -291,8 +333,13 @@ def build(scene, tmp, channel=None):
             file = os.path.join(ASSETS, sv["file"])
             if not os.path.isfile(file):
                 raise SceneError(f"{p}.shape.mesh.file: {file} does not exist")
+            if not file.endswith(".glb"):
+                raise SceneError(f"{p}.shape.mesh.file: {sv['file']} is not a .glb file")
             ply = os.path.join(tmp, f"object{i}.ply")
-            glb_mesh(file, int(sv.get("mesh", 0)), ply)
+            try:
+                glb_mesh(file, integer(sv.get("mesh", 0), f"{p}.shape.mesh.mesh", 0, 1 << 20), ply)
+            except (IndexError, KeyError) as e:
+                raise SceneError(f"{p}.shape.mesh: cannot read mesh {sv.get('mesh', 0)} of {sv['file']}: {e!r}")
             s = {"type": "ply", "filename": ply, "to_world": to_world, "face_normals": False}
         if mat == "emissive":
             strict(mv, f"{p}.material.emissive", ["color"])
@@ -304,8 +351,12 @@ def build(scene, tmp, channel=None):
             s["bsdf"] = {"type": "conductor", "material": "none", "specular_reflectance": {"type": "rgb", "value": tint}}
         else:
             strict(mv, f"{p}.material.dielectric", ["ior"], ["abbe", "tint"])
-            ior = positive(mv["ior"], f"{p}.material.dielectric.ior")
+            ior = number(mv["ior"], f"{p}.material.dielectric.ior")
+            if ior < 1:
+                raise SceneError(f"{p}.material.dielectric.ior: {ior} must be >= 1 (a denser outside medium is not modelled)")
             abbe = mv.get("abbe")
+            if abbe is not None and number(abbe, f"{p}.material.dielectric.abbe") < 1:
+                raise SceneError(f"{p}.material.dielectric.abbe: {abbe} must be >= 1")
             if channel is not None:
                 ior = dispersed_ior(ior, abbe, CHANNEL_WAVELENGTHS[channel])
             tint = colour(mv.get("tint", [1, 1, 1]), f"{p}.material.dielectric.tint")
@@ -317,6 +368,18 @@ def build(scene, tmp, channel=None):
             }
         d[f"object{i}"] = s
     return d
+
+
+def no_duplicates(pairs):
+    keys = [k for k, _ in pairs]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise SceneError(f"duplicate key {k!r}")
+    return dict(pairs)
+
+
+def no_constants(name):
+    raise SceneError(f"{name} is not a JSON number")
 
 
 def dispersive(scene):
@@ -331,10 +394,11 @@ def render(scene, spp=None, seed=0):
     if spp is not None:
         scene = dict(scene, reference=dict(scene.get("reference", {}), spp=spp))
     with tempfile.TemporaryDirectory() as tmp:
+        base = build(scene, tmp)  # validates the whole file first
         if dispersive(scene):
             channels = [np.array(mi.render(mi.load_dict(build(scene, tmp, c)), seed=seed)) for c in range(3)]
             return np.stack([channels[c][:, :, c] for c in range(3)], axis=-1)
-        return np.array(mi.render(mi.load_dict(build(scene, tmp)), seed=seed))
+        return np.array(mi.render(mi.load_dict(base), seed=seed))
 
 
 def main():
@@ -350,7 +414,7 @@ def main():
         name = os.path.splitext(os.path.basename(path))[0]
         try:
             with open(path) as f:
-                scene = json.load(f)
+                scene = json.load(f, object_pairs_hook=no_duplicates, parse_constant=no_constants)
             start = time.time()
             image = render(scene, args.spp, args.seed)
         except (SceneError, json.JSONDecodeError, OSError) as e:

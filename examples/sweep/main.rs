@@ -9,7 +9,8 @@
 //!     [--noise-floor DIR] [--images DIR]
 //! ```
 //!
-//! `--record` writes the default method's scores, which the regression test
+//! `--record` writes the default method's scores into that JSON (keeping the entries of scenes
+//! not swept), which the regression test
 //! (`tests/render/evaluation.rs`) holds each scene to. `--noise-floor DIR` also scores the
 //! references rendered with another seed (`DIR/<scene>.seed1.exr`) as a row of their own.
 //! `reference/chart.py` draws the chart from the CSV; `scripts/sweep.sh` runs both.
@@ -136,9 +137,15 @@ fn run(args: Args) -> Result<(), String> {
     let root = assets.parent().unwrap_or(Path::new(".")).to_path_buf();
     let date = today();
     let mut csv = String::from(HEADER);
-    let mut record = String::from("{\n");
+    // Scenes not swept this time keep their recorded entries.
+    let mut record: serde_json::Map<String, serde_json::Value> = args
+        .record
+        .as_ref()
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
     let mut adapter = String::from("unknown");
-    for (si, name) in args.scenes.iter().enumerate() {
+    for name in &args.scenes {
         let scene = SceneFile::load(assets.join(format!("scenes/{name}.json")), &assets)?;
         let reference = read_exr(root.join(format!("reference/images/{name}.exr")))?;
         let mask = stage::object_mask(&scene, &assets)?;
@@ -200,27 +207,28 @@ fn run(args: Args) -> Result<(), String> {
                 )?;
             }
             if method.name.starts_with("prism default") {
-                let comma = if si + 1 < args.scenes.len() { "," } else { "" };
-                writeln!(
-                    record,
-                    "  \"{name}\": {{ \"flip\": {:.5}, \"flip_objects\": {:.5}, \"method\": \"{}\", \"adapter\": \"{}\", \"date\": \"{date}\" }}{comma}",
-                    s.flip,
-                    s.flip_masked,
-                    method.label(),
-                    r.adapter
-                )
-                .unwrap();
+                let round = |v: f64| (v * 1e5).round() / 1e5;
+                record.insert(
+                    name.clone(),
+                    serde_json::json!({
+                        "flip": round(s.flip),
+                        "flip_objects": round(s.flip_masked),
+                        "method": method.label(),
+                        "adapter": r.adapter,
+                        "date": date,
+                    }),
+                );
             }
         }
     }
-    record.push_str("}\n");
     if let Some(dir) = args.csv.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     std::fs::write(&args.csv, csv).map_err(|e| format!("cannot write {}: {e}", args.csv.display()))?;
     println!("wrote {} ({adapter})", args.csv.display());
     if let Some(path) = &args.record {
-        std::fs::write(path, record).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        let text = serde_json::to_string_pretty(&record).unwrap() + "\n";
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -10,7 +10,7 @@ pub enum Technique {
     Prism,
     /// What a Bevy user gets without this crate: `StandardMaterial` (a metallic mirror, or
     /// specular transmission) lit by a static `EnvironmentMapLight` made from the skybox; no
-    /// probes.
+    /// probes. A colour environment gives no environment light (use an HDRI).
     Standard,
 }
 

@@ -132,7 +132,9 @@ pub enum Shape {
         /// Edge lengths along X, Y, Z.
         size: [f32; 3],
     },
-    /// A rectangle in the XZ plane facing +Y (it is invisible from below).
+    /// A rectangle in the XZ plane facing +Y. Keep its back out of view: an emissive plane's
+    /// back is culled in Bevy but opaque black in Mitsuba, a mirror or dielectric plane is
+    /// two-sided in bevy_prism but black from behind in Mitsuba.
     Plane {
         /// Extent along X and Z.
         size: [f32; 2],

@@ -128,8 +128,12 @@ fn calibration_axes_scene_matches_geometry_and_mitsuba() {
 fn expected(scene: &str) -> (f64, f64) {
     let text = std::fs::read_to_string(root().join("reference/images/expected.json")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let entry = &json[scene];
-    (entry["flip"].as_f64().unwrap(), entry["flip_objects"].as_f64().unwrap())
+    let value = |key: &str| {
+        json[scene][key].as_f64().unwrap_or_else(|| {
+            panic!("reference/images/expected.json has no {scene}.{key}; run scripts/sweep.sh")
+        })
+    };
+    (value("flip"), value("flip_objects"))
 }
 
 fn assert_within_recorded_flip(name: &str) {
