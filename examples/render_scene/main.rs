@@ -118,11 +118,12 @@ fn run(args: Args) -> Result<(), String> {
     let m = &args.method;
     let num = |v: f64| if v.is_finite() { format!("{v:.3}") } else { "null".into() };
     let json = format!(
-        "{{\n  \"scene\": {:?},\n  \"method\": {:?},\n  \"technique\": \"{:?}\",\n  \"resolution\": {},\n  \"fresnel\": {:?},\n  \"dispersion\": {:?},\n  \"bounces\": {},\n  \"adapter\": {:?},\n  \"width\": {},\n  \"height\": {},\n  \"timed_frames\": {},\n  \"median_frame_ms\": {},\n  \"median_frame_ms_probes_off\": {},\n  \"frame_time_ratio\": {},\n  \"faces_per_frame\": {}{scores}\n}}\n",
+        "{{\n  \"scene\": {:?},\n  \"method\": {:?},\n  \"technique\": \"{:?}\",\n  \"resolution\": {},\n  \"near\": {},\n  \"fresnel\": {:?},\n  \"dispersion\": {:?},\n  \"bounces\": {},\n  \"adapter\": {:?},\n  \"width\": {},\n  \"height\": {},\n  \"timed_frames\": {},\n  \"median_frame_ms\": {},\n  \"median_frame_ms_probes_off\": {},\n  \"frame_time_ratio\": {},\n  \"faces_per_frame\": {}{scores}\n}}\n",
         args.scene.display().to_string(),
         m.label(),
         m.technique,
         m.resolution.map_or("null".into(), |r| r.to_string()),
+        m.near.map_or("null".into(), |n| n.to_string()),
         fresnel_name(m.fresnel),
         dispersion_name(m.dispersion),
         m.bounces,

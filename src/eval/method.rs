@@ -31,6 +31,8 @@ pub struct Method {
     /// Probe face resolution for every object (`None`: the scene's per-object value, else
     /// [`DEFAULT_RESOLUTION`]).
     pub resolution: Option<u32>,
+    /// Near plane of every probe's capture views (`None`: the scene's, else the crate's 0.05).
+    pub near: Option<f32>,
     /// Fresnel formula.
     pub fresnel: FresnelModel,
     /// Dispersion.
@@ -51,6 +53,7 @@ impl Default for Method {
         Self {
             technique: Technique::Prism,
             resolution: None,
+            near: None,
             fresnel: FresnelModel::Exact,
             dispersion: Dispersion::On(DispersionSampling::PerChannel),
             bounces: 4,
@@ -88,15 +91,16 @@ impl Method {
             return self.name.clone();
         }
         let res = self.resolution.map_or_else(|| "scene res".to_string(), |r| format!("{r}²"));
+        let near = self.near.map_or_else(String::new, |n| format!(" near {n}"));
         format!(
-            "prism {res} {} {} {}b",
+            "prism {res}{near} {} {} {}b",
             fresnel_name(self.fresnel),
             dispersion_name(self.dispersion),
             self.bounces
         )
     }
 
-    /// Applies one command-line option (`--technique`, `--resolution`, `--fresnel`,
+    /// Applies one command-line option (`--technique`, `--resolution`, `--near`, `--fresnel`,
     /// `--dispersion`, `--bounces`); `Ok(false)` if `flag` is not a method option.
     pub fn set_option(&mut self, flag: &str, value: &str) -> Result<bool, String> {
         let positive = || value.parse::<u32>().ok().filter(|v| *v > 0);
@@ -112,6 +116,15 @@ impl Method {
             "--resolution" => {
                 self.resolution =
                     Some(positive().ok_or(format!("--resolution {value:?}: expected a positive integer"))?)
+            }
+            "--near" => {
+                self.near = Some(
+                    value
+                        .parse::<f32>()
+                        .ok()
+                        .filter(|n| n.is_finite() && *n > 0.0)
+                        .ok_or(format!("--near {value:?}: expected a positive number"))?,
+                )
             }
             "--fresnel" => {
                 self.fresnel = match value {
@@ -139,6 +152,7 @@ impl Method {
 pub const METHOD_OPTIONS: &str =
     "  --technique prism|standard|seed   method (seed: the seed report's; standard: Bevy's StandardMaterial)
   --resolution N                    probe face resolution (default: the scene's, else 128)
+  --near D                          near plane of the probes' capture views (default: the scene's, else 0.05)
   --fresnel exact|schlick|ratio     Fresnel formula (default exact)
   --dispersion off|channels|spectral:N   dispersion sampling (default channels)
   --bounces N                       frames the probes capture before the image (default 4)";
@@ -191,6 +205,9 @@ mod tests {
         assert_eq!(m.label(), "prism 64² schlick spectral:5 1b");
         assert!(m.set_option("--dispersion", "spectral:12").unwrap_err().contains("spectral:12"));
         assert!(m.set_option("--resolution", "0").unwrap_err().contains("--resolution"));
+        assert!(m.set_option("--near", "-1").unwrap_err().contains("--near"));
+        assert!(m.set_option("--near", "0.2").unwrap());
+        assert_eq!(m.label(), "prism 64² near 0.2 schlick spectral:5 1b");
         assert!(m.set_option("--technique", "seed").unwrap());
         assert_eq!((m.fresnel, m.resolution), (FresnelModel::Ratio, Some(64)));
         assert!(m.set_option("--technique", "standard").unwrap());

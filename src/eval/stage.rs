@@ -180,7 +180,7 @@ pub fn stage(scene: &SceneFile, method: &Method, assets: &Path) -> Result<Staged
                     MeshMaterial3d(handle),
                     ReflectionProbe {
                         resolution,
-                        near: desc.near.unwrap_or(ReflectionProbe::default().near),
+                        near: method.near.or(desc.near).unwrap_or(ReflectionProbe::default().near),
                         update: ProbeUpdate::Paused,
                         ..default()
                     },

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use bevy::prelude::*;
 use bevy_prism::eval::method::Method;
-use bevy_prism::eval::scene::{SceneFile, Shape};
+use bevy_prism::eval::scene::{Environment, SceneFile, Shape};
 use bevy_prism::eval::{metrics, read_exr, stage};
 use bevy_prism::headless::LinearImage;
 
@@ -80,9 +80,22 @@ fn hit_box(scene: &SceneFile, index: usize, origin: Vec3, d: Vec3) -> Option<f32
 
 #[test]
 fn calibration_axes_scene_matches_geometry_and_mitsuba() {
-    let (scene, assets) = load("axes");
+    calibrate("axes");
+}
+
+/// The same with the environment turned by 30° about +Y: both renderers turn it the same way.
+#[test]
+fn calibration_turned_axes_scene_matches_geometry_and_mitsuba() {
+    calibrate("axes_rotated");
+}
+
+fn calibrate(name: &str) {
+    let (scene, assets) = load(name);
     let image = render(&scene, &assets, &Method::default());
-    let reference = read_exr(root().join("reference/images/axes.exr")).unwrap();
+    let reference = read_exr(root().join(format!("reference/images/{name}.exr"))).unwrap();
+    let Environment::Hdri(hdri) = &scene.environment else { panic!("{name}: not an HDRI scene") };
+    // The environment turned by R shows, along d, what the unturned one shows along R⁻¹·d.
+    let unturn = Quat::from_rotation_y(hdri.rotation_deg.to_radians()).inverse();
     let origin = Vec3::from(scene.camera.position);
     let emitted = Vec3::new(0.9, 0.5, 0.1);
     let (mut env, mut boxed, mut worst_vs_mitsuba) = (0, 0, 0.0f32);
@@ -99,7 +112,7 @@ fn calibration_axes_scene_matches_geometry_and_mitsuba() {
             } else if hits.iter().any(|h| *h) {
                 continue;
             } else {
-                match axis_colour(d, 0.03) {
+                match axis_colour(unturn * d, 0.03) {
                     Some(c) => {
                         env += 1;
                         c
@@ -120,7 +133,7 @@ fn calibration_axes_scene_matches_geometry_and_mitsuba() {
     }
     assert!(env > 3000 && boxed > 50, "too few checked pixels: {env} environment, {boxed} box");
     eprintln!(
-        "calibration: {env} environment and {boxed} box pixels, worst difference to Mitsuba {worst_vs_mitsuba:.5}"
+        "{name}: {env} environment and {boxed} box pixels, worst difference to Mitsuba {worst_vs_mitsuba:.5}"
     );
 }
 
