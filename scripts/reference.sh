@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the Mitsuba 3 ground truth: reference/images/<scene>.exr for every scene in
 # assets/scenes/, and (with --noise-floor) a second seed of each under /var/tmp/prism-seed1 to
-# measure the references' noise floor. CPU only; about 25 minutes on 2 cores.
+# measure the references' noise floor. CPU only; about 12 minutes on 2 cores (twice that with
+# --noise-floor).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV="${PRISM_REF_VENV:-/var/tmp/prism-ref-venv}"
