@@ -4,6 +4,8 @@
 //! cargo run --example render_probe -- [--out render.png] [--size 256] [--frames 8] [--resolution 128]
 //! ```
 
+#[path = "common/args.rs"]
+mod cli_args;
 mod scene;
 
 use std::process::ExitCode;
@@ -28,13 +30,7 @@ fn parse() -> Result<Args, String> {
             return Err(String::new());
         }
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
-        let number = |name: &str| -> Result<u32, String> {
-            value
-                .parse::<u32>()
-                .ok()
-                .filter(|v| *v > 0)
-                .ok_or_else(|| format!("{name} must be a positive integer, got {value:?}"))
-        };
+        let number = |name: &str| cli_args::positive_integer(name, &value);
         match flag.as_str() {
             "--out" => args.out = value.clone(),
             "--size" => args.size = number("--size")?,

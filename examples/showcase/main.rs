@@ -10,6 +10,8 @@
 //! (field of view), 1–4 switch the sky, P toggles probes (paused/live), R pauses the rotation,
 //! F12 saves a screenshot to `screenshots/`.
 
+#[path = "../common/args.rs"]
+mod cli_args;
 mod scene;
 
 use std::process::ExitCode;
@@ -45,13 +47,7 @@ fn parse(args: impl Iterator<Item = String>) -> Result<Args, String> {
             return Err(String::new());
         }
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
-        let positive = || {
-            value
-                .parse::<u32>()
-                .ok()
-                .filter(|v| *v > 0)
-                .ok_or_else(|| format!("{flag} must be a positive integer, got {value:?}"))
-        };
+        let positive = || cli_args::positive_integer(&flag, &value);
         match flag.as_str() {
             "--frames" => a.frames = positive()?,
             "--size" => a.size = positive()?,

@@ -111,30 +111,17 @@ pub fn ssim_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>,
     let (x, y) = (luma(reference), luma(test));
     let kernel: Vec<f32> =
         (-RADIUS..=RADIUS).map(|i| (-(i * i) as f32 / (2.0 * SIGMA * SIGMA)).exp()).collect();
-    // Separable Gaussian blur of a field, normalised by the kernel weight inside the image.
-    let blur = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
-        let mut rows = vec![0.0; (w * h) as usize];
-        for py in 0..h {
-            for px in 0..w {
-                let (mut s, mut k) = (0.0, 0.0);
-                for (j, g) in kernel.iter().enumerate() {
-                    let qx = px + j as i32 - RADIUS;
-                    if (0..w).contains(&qx) {
-                        s += g * f((py * w + qx) as usize);
-                        k += g;
-                    }
-                }
-                rows[(py * w + px) as usize] = s / k;
-            }
-        }
+    // One 1-D Gaussian pass along X or Y, normalised by the kernel weight inside the image.
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
         let mut out = vec![0.0; (w * h) as usize];
         for py in 0..h {
             for px in 0..w {
                 let (mut s, mut k) = (0.0, 0.0);
                 for (j, g) in kernel.iter().enumerate() {
-                    let qy = py + j as i32 - RADIUS;
-                    if (0..h).contains(&qy) {
-                        s += g * rows[(qy * w + px) as usize];
+                    let o = j as i32 - RADIUS;
+                    let (qx, qy) = if horizontal { (px + o, py) } else { (px, py + o) };
+                    if (0..w).contains(&qx) && (0..h).contains(&qy) {
+                        s += g * src[(qy * w + qx) as usize];
                         k += g;
                     }
                 }
@@ -142,6 +129,11 @@ pub fn ssim_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>,
             }
         }
         out
+    };
+    // The separable blur of a field.
+    let blur = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
+        let field: Vec<f32> = (0..(w * h) as usize).map(f).collect();
+        pass(&pass(&field, true), false)
     };
     let mx = blur(&|i| x[i]);
     let my = blur(&|i| y[i]);
