@@ -20,6 +20,16 @@ use bevy::transform::components::Transform;
 /// Texel format of face images and probe cubemaps: half-float HDR, filterable everywhere.
 pub const FORMAT: TextureFormat = TextureFormat::Rgba16Float;
 
+/// Distance stored in a probe cubemap's alpha channel where a texel saw only the background:
+/// the largest finite half float (not infinity, so that bilinear filtering stays finite).
+pub const BACKGROUND_DISTANCE: f32 = 65504.0;
+
+/// Whether a (possibly filtered) stored distance means "background": anything beyond half of
+/// [`BACKGROUND_DISTANCE`] (filtering a surface texel with a background texel lands above it).
+pub fn is_background(distance: f32) -> bool {
+    !(distance < 0.5 * BACKGROUND_DISTANCE)
+}
+
 /// Names of the faces in layer order, for logs.
 pub const FACE_NAMES: [&str; 6] = ["+X", "-X", "+Y", "-Y", "+Z", "-Z"];
 

@@ -3,9 +3,11 @@
 //! Real-time dynamic reflections and refractions for [Bevy](https://bevyengine.org) 0.19.
 //!
 //! A [`ReflectionProbe`] renders the scene from its entity into an HDR cubemap (six 90° views)
-//! every frame; a [`RefractiveMaterial`] samples that cubemap for mirror reflection,
-//! refraction with exact or Schlick Fresnel weighting, chromatic dispersion and Beer–Lambert
-//! absorption. Probes see each other's cubemaps *as they were at the end of the previous
+//! every frame, with the distance to what each texel sees in its alpha; a
+//! [`RefractiveMaterial`] searches that cubemap along each reflected and refracted ray (so
+//! nearby objects appear where they are), follows refracted light through the object to its
+//! exit surface and internal reflections, with exact or Schlick Fresnel weighting, chromatic
+//! dispersion and Beer–Lambert absorption. Probes see each other's cubemaps *as they were at the end of the previous
 //! frame*, so reflections of reflections build up one bounce per frame, deterministically.
 //!
 //! ```no_run
@@ -42,8 +44,8 @@
 //!    oriented by the [`cubemap`] conventions) that follow the entity's position, and six HDR
 //!    face images they render into. The probe's own entity and its descendants are removed
 //!    from its own captures. In the render world, after every capture view of the frame has
-//!    rendered and before any other camera renders, the face images are copied into the
-//!    probe's cubemap ([`ProbeCubemap`]).
+//!    rendered and before any other camera renders, each face's distances are written into its
+//!    alpha and the face images are copied into the probe's cubemap ([`ProbeCubemap`]).
 //! 2. [`material`]: a [`RefractiveMaterial`] on the probe entity (or on its descendants, or on
 //!    an entity that names the probe with [`UseProbe`]) is bound to that cubemap and reflects
 //!    and refracts it; [`optics`] holds the CPU twin of every formula its shaders use.

@@ -24,6 +24,20 @@ pub struct MethodArgs {
     /// Frames the probes capture before the image (default 4)
     #[arg(long)]
     pub bounces: Option<String>,
+    /// Cubemap lookup: centre, or search:L+S (L linear, S secant steps; default search:8+4)
+    #[arg(long)]
+    pub lookup: Option<String>,
+    /// Exit surface of dielectrics: none (one interface), auto (sphere, box or mesh, from the
+    /// mesh) or mesh (default auto)
+    #[arg(long)]
+    pub exit: Option<String>,
+    /// Internal reflections after the first exit (default 2)
+    #[arg(long)]
+    pub internal_bounces: Option<String>,
+    /// How probe captures shade mirrors and glass: simple (direction lookups, no internal
+    /// reflections; default) or full (the materials as they are)
+    #[arg(long)]
+    pub capture: Option<String>,
 }
 
 impl MethodArgs {
@@ -41,6 +55,10 @@ impl MethodArgs {
             ("--fresnel", self.fresnel.as_deref()),
             ("--dispersion", self.dispersion.as_deref()),
             ("--bounces", self.bounces.as_deref()),
+            ("--lookup", self.lookup.as_deref()),
+            ("--exit", self.exit.as_deref()),
+            ("--internal-bounces", self.internal_bounces.as_deref()),
+            ("--capture", self.capture.as_deref()),
         ];
         for (flag, value) in options {
             if let Some(value) = value {

@@ -22,15 +22,24 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use bevy_prism::eval::method::{Dispersion, Method, dispersion_name, fresnel_name};
+use bevy_prism::eval::method::{Dispersion, Method, dispersion_name, exit_name, fresnel_name, lookup_name};
 use bevy_prism::eval::scene::SceneFile;
 use bevy_prism::eval::{metrics, read_exr, stage, write_rgb8_png};
-use bevy_prism::optics::{DispersionSampling, FresnelModel};
+use bevy_prism::optics::{CubeLookup, DispersionSampling, ExitSurface};
 use clap::Parser;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 6] =
-    ["mirror_glass", "seed_scene", "glass_suzanne", "facing_mirrors", "near_mirror", "diamond"];
+const SCENES: [&str; 9] = [
+    "mirror_glass",
+    "seed_scene",
+    "glass_suzanne",
+    "facing_mirrors",
+    "near_mirror",
+    "diamond",
+    "sphere_corner",
+    "tilted_slab",
+    "glass_slab",
+];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.
 #[derive(Parser, Debug)]
@@ -56,6 +65,9 @@ struct Args {
     /// Folder to write every image and FLIP heat map to
     #[arg(long)]
     images: Option<PathBuf>,
+    /// Only the methods whose label contains one of these (comma-separated)
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
 }
 
 /// The configurations: the seed report's method, Bevy's own materials, our default, and each
@@ -65,7 +77,11 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     let mut list = vec![
         Method::seed(height),
         Method::standard(),
-        Method { name: "prism default (128², 4 bounces)".into(), ..d.clone() },
+        Method {
+            name: "prism default (128², 4 bounces, search 8+4, exit auto, 2 internal, simple captures)"
+                .into(),
+            ..d.clone()
+        },
     ];
     if quick {
         return list;
@@ -74,21 +90,30 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     for r in [32, 64, 256] {
         list.push(knob(format!("{r}² probes"), Method { resolution: Some(r), ..d.clone() }));
     }
-    list.push(knob("Schlick Fresnel".into(), Method { fresnel: FresnelModel::Schlick, ..d.clone() }));
-    list.push(knob("ratio Fresnel".into(), Method { fresnel: FresnelModel::Ratio, ..d.clone() }));
     list.push(knob("no dispersion".into(), Method { dispersion: Dispersion::Off, ..d.clone() }));
     let spectral = Dispersion::On(DispersionSampling::Spectral(5));
     list.push(knob("5 spectral samples".into(), Method { dispersion: spectral, ..d.clone() }));
-    for b in [1, 2, 8] {
-        list.push(knob(
-            format!("{b} bounce frame{}", if b > 1 { "s" } else { "" }),
-            Method { bounces: b, ..d.clone() },
-        ));
+    list.push(knob("centre lookup".into(), Method { lookup: CubeLookup::Centre, ..d.clone() }));
+    for (l, s) in [(4, 2), (8, 8), (16, 8)] {
+        let lookup = CubeLookup::Search { linear_steps: l, secant_steps: s };
+        list.push(knob(format!("search {l}+{s}"), Method { lookup, ..d.clone() }));
     }
+    let full = bevy_prism::material::CaptureShading::Full;
+    list.push(knob("full shading in captures".into(), Method { capture_shading: full, ..d.clone() }));
+    list.push(knob(
+        "one interface (no exit surface)".into(),
+        Method { exit: ExitSurface::None, ..d.clone() },
+    ));
+    for b in [0, 1, 4] {
+        let name = format!("{b} internal bounce{}", if b == 1 { "" } else { "s" });
+        list.push(knob(name, Method { internal_bounces: b, ..d.clone() }));
+    }
+    // The Fresnel models and 2 or 8 bounce frames are on the 2026-12-13 chart; they moved little.
+    list.push(knob("1 bounce frame".into(), Method { bounces: 1, ..d.clone() }));
     list
 }
 
-const HEADER: &str = "date,adapter,scene,method,technique,resolution,fresnel,dispersion,bounces,faces_per_frame,frame_ms,frame_ms_probes_off,frame_time_ratio,flip,flip_objects,psnr,psnr_objects,ssim,ssim_objects\n";
+const HEADER: &str = "date,adapter,scene,method,technique,resolution,fresnel,dispersion,bounces,lookup,exit,internal_bounces,capture,faces_per_frame,frame_ms,frame_ms_probes_off,frame_time_ratio,frame_ms_baseline,cost_ratio,flip,flip_objects,psnr,psnr_objects,ssim,ssim_objects,flip_mirrors,flip_dielectrics\n";
 
 fn num(v: f64) -> String {
     if v.is_finite() {
@@ -100,9 +125,11 @@ fn num(v: f64) -> String {
     }
 }
 
-/// The CSV's six score columns.
-fn score_columns(s: &metrics::Scores) -> String {
-    [s.flip, s.flip_masked, s.psnr, s.psnr_masked, s.ssim, s.ssim_masked].map(num).join(",")
+/// The CSV's eight score columns.
+fn score_columns(s: &metrics::Scores, mirrors: f64, dielectrics: f64) -> String {
+    [s.flip, s.flip_masked, s.psnr, s.psnr_masked, s.ssim, s.ssim_masked, mirrors, dielectrics]
+        .map(num)
+        .join(",")
 }
 
 fn today() -> String {
@@ -130,30 +157,45 @@ fn run(args: Args) -> Result<(), String> {
     for name in &args.scenes {
         let scene = SceneFile::load(assets.join(format!("scenes/{name}.json")), &assets)?;
         let reference = read_exr(root.join(format!("reference/images/{name}.exr")))?;
-        let mask = stage::object_mask(&scene, &assets)?;
+        let baseline = stage::baseline_frame_ms(&scene, &assets, args.frames)?;
+        println!("{name}: {baseline:.1} ms/frame without mirrors and glass (baseline)");
+        let masks = stage::object_masks(&scene, &assets)?;
+        let mask = masks.any();
+        let by_class = |image: &_| -> Result<(f64, f64), String> {
+            Ok((
+                metrics::masked_flip(&reference, image, &masks.mirrors)?,
+                metrics::masked_flip(&reference, image, &masks.dielectrics)?,
+            ))
+        };
         if let Some(dir) = &args.noise_floor {
             let other = read_exr(dir.join(format!("{name}.seed1.exr")))?;
             let s = metrics::score(&reference, &other, &mask)?;
+            let (fm, fd) = by_class(&other)?;
             println!(
                 "{name}: Mitsuba noise floor (seed 0 vs seed 1) FLIP {:.4}, objects {:.4}",
                 s.flip, s.flip_masked
             );
             writeln!(
                 csv,
-                "{date},Mitsuba 3.9.1 scalar_rgb,{name},Mitsuba seed 1 (noise floor),Mitsuba,,,,,,,,,{}",
-                score_columns(&s)
+                "{date},Mitsuba 3.9.1 scalar_rgb,{name},Mitsuba seed 1 (noise floor),Mitsuba,,,,,,,,,,,,,,,{}",
+                score_columns(&s, fm, fd)
             )
             .unwrap();
         }
-        for method in methods(scene.camera.height, args.quick) {
+        let wanted = |m: &Method| {
+            args.methods.is_empty() || args.methods.iter().any(|w| m.label().contains(w.as_str()))
+        };
+        for method in methods(scene.camera.height, args.quick).into_iter().filter(wanted) {
             let r = stage::render(&scene, &method, &assets, args.frames)?;
             adapter = r.adapter.clone();
             let s = metrics::score(&reference, &r.image, &mask)?;
+            let (fm, fd) = by_class(&r.image)?;
             let ratio = r.frame_ms / r.frame_ms_probes_off;
             println!(
-                "{name:>15} | {:<36} | {:7.1} ms ×{:5.2} | FLIP {:.4} objects {:.4} | PSNR {:5.2} | SSIM {:.4}",
+                "{name:>15} | {:<36} | {:7.1} ms ×{:5.2} of baseline, ×{:5.2} of paused | FLIP {:.4} objects {:.4} | PSNR {:5.2} | SSIM {:.4}",
                 method.label(),
                 r.frame_ms,
+                r.frame_ms / baseline,
                 ratio,
                 s.flip,
                 s.flip_masked,
@@ -162,7 +204,7 @@ fn run(args: Args) -> Result<(), String> {
             );
             writeln!(
                 csv,
-                "{date},\"{}\",{name},\"{}\",{:?},{},{},{},{},{},{:.3},{:.3},{:.4},{}",
+                "{date},\"{}\",{name},\"{}\",{:?},{},{},{},{},{},{},{},{:?},{},{:.3},{:.3},{:.4},{:.3},{:.4},{}",
                 r.adapter.replace('"', "'"),
                 method.label(),
                 method.technique,
@@ -170,11 +212,17 @@ fn run(args: Args) -> Result<(), String> {
                 fresnel_name(method.fresnel),
                 dispersion_name(method.dispersion),
                 method.bounces,
+                lookup_name(method.lookup),
+                exit_name(method.exit),
+                method.internal_bounces,
+                method.capture_shading,
                 r.faces_per_frame,
                 r.frame_ms,
                 r.frame_ms_probes_off,
                 ratio,
-                score_columns(&s)
+                baseline,
+                r.frame_ms / baseline,
+                score_columns(&s, fm, fd)
             )
             .unwrap();
             if let Some(dir) = &args.images {
@@ -195,6 +243,8 @@ fn run(args: Args) -> Result<(), String> {
                     serde_json::json!({
                         "flip": round(s.flip),
                         "flip_objects": round(s.flip_masked),
+                        "flip_mirrors": round(fm),
+                        "flip_dielectrics": round(fd),
                         "method": method.label(),
                         "adapter": r.adapter,
                         "date": date,

@@ -1,7 +1,8 @@
 //! The method under test: which technique draws mirrors and dielectrics, and every knob it has.
 //! One [`Method`] is one point of the speed-vs-accuracy chart.
 
-use crate::optics::{DispersionSampling, FresnelModel};
+use crate::material::{CaptureShading, DEFAULT_INTERNAL_BOUNCES};
+use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
 
 /// How mirrors and dielectrics are drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -40,6 +41,15 @@ pub struct Method {
     /// Frames the probes capture before the image is taken: `n` frames give `n` generations
     /// of reflections of reflections (probes see each other's previous frame).
     pub bounces: u32,
+    /// How rays find their cubemap texel.
+    pub lookup: CubeLookup,
+    /// How refracted light leaves dielectrics ([`ExitSurface::Auto`]: the cheapest exact model
+    /// for each mesh).
+    pub exit: ExitSurface,
+    /// Internal reflections after the first exit.
+    pub internal_bounces: u32,
+    /// How probes' captures shade mirrors and glass.
+    pub capture_shading: CaptureShading,
     /// A name for tables; [`label`](Self::label) describes the knobs when empty.
     pub name: String,
 }
@@ -57,6 +67,10 @@ impl Default for Method {
             fresnel: FresnelModel::Exact,
             dispersion: Dispersion::On(DispersionSampling::PerChannel),
             bounces: 4,
+            lookup: CubeLookup::default(),
+            exit: ExitSurface::Auto,
+            internal_bounces: DEFAULT_INTERNAL_BOUNCES,
+            capture_shading: CaptureShading::Simplified,
             name: String::new(),
         }
     }
@@ -70,6 +84,8 @@ impl Method {
         Self {
             resolution: Some(full_resolution.next_power_of_two()),
             fresnel: FresnelModel::Ratio,
+            lookup: CubeLookup::Centre,
+            exit: ExitSurface::None,
             name: "seed report".into(),
             ..Self::default()
         }
@@ -92,11 +108,15 @@ impl Method {
         }
         let res = self.resolution.map_or_else(|| "scene res".to_string(), |r| format!("{r}²"));
         let near = self.near.map_or_else(String::new, |n| format!(" near {n}"));
+        let capture = if self.capture_shading == CaptureShading::Full { " capture:full" } else { "" };
         format!(
-            "prism {res}{near} {} {} {}b",
+            "prism {res}{near} {} {} {}b {} exit:{}+{}{capture}",
             fresnel_name(self.fresnel),
             dispersion_name(self.dispersion),
-            self.bounces
+            self.bounces,
+            lookup_name(self.lookup),
+            exit_name(self.exit),
+            self.internal_bounces
         )
     }
 
@@ -135,6 +155,29 @@ impl Method {
                 }
             }
             "--dispersion" => self.dispersion = parse_dispersion(value)?,
+            "--lookup" => self.lookup = parse_lookup(value)?,
+            "--exit" => {
+                self.exit = match value {
+                    "none" => ExitSurface::None,
+                    "auto" => ExitSurface::Auto,
+                    "mesh" => ExitSurface::Mesh,
+                    _ => return Err(format!("--exit {value:?}: expected none, auto or mesh")),
+                }
+            }
+            "--internal-bounces" => {
+                self.internal_bounces = value
+                    .parse()
+                    .ok()
+                    .filter(|b| *b <= crate::material::MAX_INTERNAL_BOUNCES)
+                    .ok_or(format!("--internal-bounces {value:?}: expected an integer in 0..=8"))?
+            }
+            "--capture" => {
+                self.capture_shading = match value {
+                    "simple" => CaptureShading::Simplified,
+                    "full" => CaptureShading::Full,
+                    _ => return Err(format!("--capture {value:?}: expected simple or full")),
+                }
+            }
             "--bounces" => {
                 self.bounces =
                     value.parse().map_err(|_| format!("--bounces {value:?}: expected an integer >= 0"))?
@@ -145,6 +188,41 @@ impl Method {
             self.name.clear();
         }
         Ok(true)
+    }
+}
+
+/// `centre` or `search:L+S` (L linear, S secant steps).
+pub fn parse_lookup(value: &str) -> Result<CubeLookup, String> {
+    if value == "centre" {
+        return Ok(CubeLookup::Centre);
+    }
+    let steps = value.strip_prefix("search:").and_then(|s| s.split_once('+'));
+    match steps.map(|(l, s)| (l.parse::<u32>(), s.parse::<u32>())) {
+        Some((Ok(linear_steps), Ok(secant_steps))) if linear_steps >= 1 => {
+            Ok(CubeLookup::Search { linear_steps, secant_steps })
+        }
+        _ => {
+            Err(format!("--lookup {value:?}: expected centre or search:L+S (L >= 1 linear, S secant steps)"))
+        }
+    }
+}
+
+/// `none`, `auto`, `mesh`, `sphere` or `box`.
+pub fn exit_name(e: ExitSurface) -> &'static str {
+    match e {
+        ExitSurface::None => "none",
+        ExitSurface::Auto => "auto",
+        ExitSurface::Mesh => "mesh",
+        ExitSurface::Sphere { .. } => "sphere",
+        ExitSurface::Box { .. } => "box",
+    }
+}
+
+/// `centre` or `search:L+S`.
+pub fn lookup_name(l: CubeLookup) -> String {
+    match l {
+        CubeLookup::Centre => "centre".into(),
+        CubeLookup::Search { linear_steps, secant_steps } => format!("search:{linear_steps}+{secant_steps}"),
     }
 }
 
@@ -193,12 +271,24 @@ mod tests {
         assert!(m.set_option("--dispersion", "spectral:5").unwrap());
         assert!(m.set_option("--bounces", "1").unwrap());
         assert!(!m.set_option("--out", "x.png").unwrap());
-        assert_eq!(m.label(), "prism 64² schlick spectral:5 1b");
+        assert_eq!(m.label(), "prism 64² schlick spectral:5 1b search:8+4 exit:auto+2");
         assert!(m.set_option("--dispersion", "spectral:12").unwrap_err().contains("spectral:12"));
         assert!(m.set_option("--resolution", "0").unwrap_err().contains("--resolution"));
         assert!(m.set_option("--near", "-1").unwrap_err().contains("--near"));
         assert!(m.set_option("--near", "0.2").unwrap());
-        assert_eq!(m.label(), "prism 64² near 0.2 schlick spectral:5 1b");
+        assert_eq!(m.label(), "prism 64² near 0.2 schlick spectral:5 1b search:8+4 exit:auto+2");
+        assert!(m.set_option("--exit", "none").unwrap());
+        assert!(m.set_option("--internal-bounces", "3").unwrap());
+        assert_eq!((m.exit, m.internal_bounces), (ExitSurface::None, 3));
+        assert!(m.set_option("--internal-bounces", "9").unwrap_err().contains("0..=8"));
+        assert!(m.set_option("--lookup", "centre").unwrap());
+        assert_eq!(m.lookup, CubeLookup::Centre);
+        assert!(m.set_option("--lookup", "search:16+8").unwrap());
+        assert_eq!(m.lookup, CubeLookup::Search { linear_steps: 16, secant_steps: 8 });
+        assert!(m.set_option("--capture", "full").unwrap());
+        assert!(m.label().ends_with(" capture:full"), "{}", m.label());
+        assert!(m.set_option("--capture", "some").unwrap_err().contains("simple or full"));
+        assert!(m.set_option("--lookup", "search:0+8").unwrap_err().contains("--lookup"));
         assert!(m.set_option("--technique", "seed").unwrap());
         assert_eq!((m.fresnel, m.resolution), (FresnelModel::Ratio, Some(64)));
         assert!(m.set_option("--technique", "standard").unwrap());

@@ -48,6 +48,11 @@ pub fn score(reference: &LinearImage, test: &LinearImage, mask: &[bool]) -> Resu
     })
 }
 
+/// Mean FLIP inside `mask` (NaN where the mask is empty).
+pub fn masked_flip(reference: &LinearImage, test: &LinearImage, mask: &[bool]) -> Result<f64, String> {
+    Ok(masked_mean(&flip_map(reference, test)?, mask))
+}
+
 fn check_sizes(a: &LinearImage, b: &LinearImage) -> Result<(), String> {
     if (a.width, a.height) != (b.width, b.height) {
         return Err(format!("image sizes differ: {}×{} and {}×{}", a.width, a.height, b.width, b.height));

@@ -88,6 +88,7 @@ pub fn stage(scene: &SceneFile, method: &Method, assets: &Path) -> Result<Staged
     let mut r = HeadlessRenderer::with_asset_folder(cam.width, cam.height, assets);
     // The environment (sky or env light) is the only light, as in the path tracer.
     r.world_mut().insert_resource(GlobalAmbientLight::NONE);
+    r.world_mut().insert_resource(method.capture_shading);
     let camera = spawn_camera(&mut r, scene);
     apply_environment(r.world_mut(), camera, &scene.environment, method, assets)?;
     let mut probes = Vec::new();
@@ -219,9 +220,12 @@ fn emissive(c: [f32; 3]) -> StandardMaterial {
 fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
     let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
     match m {
-        MaterialDesc::Mirror { tint } => {
-            RefractiveMaterial { tint: rgb(tint), fresnel: method.fresnel, ..RefractiveMaterial::mirror() }
-        }
+        MaterialDesc::Mirror { tint } => RefractiveMaterial {
+            tint: rgb(tint),
+            fresnel: method.fresnel,
+            lookup: method.lookup,
+            ..RefractiveMaterial::mirror()
+        },
         MaterialDesc::Dielectric { ior, abbe, tint } => {
             let (abbe, dispersion) = match (abbe, method.dispersion) {
                 (Some(v), Dispersion::On(sampling)) => (*v, sampling),
@@ -233,6 +237,9 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
                 dispersion,
                 tint: rgb(tint),
                 fresnel: method.fresnel,
+                lookup: method.lookup,
+                exit: method.exit,
+                internal_bounces: method.internal_bounces,
                 ..RefractiveMaterial::glass()
             }
         }
@@ -372,16 +379,30 @@ pub fn render(
     })
 }
 
-/// A mask of the pixels that see a mirror or dielectric directly (1) or not (0): the scene
-/// drawn with those objects unlit white and everything else black.
-pub fn object_mask(scene: &SceneFile, assets: &Path) -> Result<Vec<bool>, String> {
+/// Which pixels see a mirror or a dielectric directly.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectMasks {
+    /// Pixels that see a mirror.
+    pub mirrors: Vec<bool>,
+    /// Pixels that see a dielectric.
+    pub dielectrics: Vec<bool>,
+}
+
+impl ObjectMasks {
+    /// Pixels that see either.
+    pub fn any(&self) -> Vec<bool> {
+        self.mirrors.iter().zip(&self.dielectrics).map(|(m, d)| *m || *d).collect()
+    }
+}
+
+/// The scene drawn with mirrors unlit red, dielectrics unlit green and everything else black.
+pub fn object_masks(scene: &SceneFile, assets: &Path) -> Result<ObjectMasks, String> {
     let mut masked = scene.clone();
     masked.environment = Environment::Color([0.0; 3]);
     for o in &mut masked.objects {
         o.material = match o.material {
-            MaterialDesc::Mirror { .. } | MaterialDesc::Dielectric { .. } => {
-                MaterialDesc::Emissive { color: [1.0; 3] }
-            }
+            MaterialDesc::Mirror { .. } => MaterialDesc::Emissive { color: [1.0, 0.0, 0.0] },
+            MaterialDesc::Dielectric { .. } => MaterialDesc::Emissive { color: [0.0, 1.0, 0.0] },
             MaterialDesc::Checker { tiles, .. } => MaterialDesc::Checker { a: [0.0; 3], b: [0.0; 3], tiles },
             MaterialDesc::Emissive { .. } => MaterialDesc::Emissive { color: [0.0; 3] },
         };
@@ -390,7 +411,31 @@ pub fn object_mask(scene: &SceneFile, assets: &Path) -> Result<Vec<bool>, String
     staged.wait_until_ready(600)?;
     staged.renderer.step(1);
     let image = staged.renderer.read_main_view().map_err(|e| e.to_string())?;
-    Ok(image.pixels.iter().map(|p| p.x > 0.5).collect())
+    Ok(ObjectMasks {
+        mirrors: image.pixels.iter().map(|p| p.x > 0.5).collect(),
+        dielectrics: image.pixels.iter().map(|p| p.y > 0.5).collect(),
+    })
+}
+
+/// Median frame time of `scene` without the technique under test: every mirror and dielectric
+/// drawn as a plain emissive surface (no probes), the rest as it is. The sweep divides each
+/// method's frame time by it: what reflections and refractions cost in that scene.
+pub fn baseline_frame_ms(scene: &SceneFile, assets: &Path, frames: u32) -> Result<f64, String> {
+    let mut plain = scene.clone();
+    for o in &mut plain.objects {
+        if matches!(o.material, MaterialDesc::Mirror { .. } | MaterialDesc::Dielectric { .. }) {
+            o.material = MaterialDesc::Emissive { color: [0.5; 3] };
+        }
+    }
+    let mut staged = stage(&plain, &Method::default(), assets)?;
+    staged.wait_until_ready(600)?;
+    staged.renderer.step(2);
+    Ok(staged.time_frames(frames))
+}
+
+/// A mask of the pixels that see a mirror or dielectric directly ([`object_masks`]).
+pub fn object_mask(scene: &SceneFile, assets: &Path) -> Result<Vec<bool>, String> {
+    object_masks(scene, assets).map(|m| m.any())
 }
 
 /// The crate's `assets/` folder (where the scene files and the files they name live).

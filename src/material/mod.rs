@@ -1,32 +1,40 @@
-//! [`RefractiveMaterial`]: mirror reflection and single-interface refraction from a probe's
-//! cubemap.
+//! [`RefractiveMaterial`]: mirror reflection and refraction through the object, from a
+//! probe's cubemap.
 //!
 //! For each fragment the shader builds the view ray `I` from the camera, reflects it about the
-//! surface normal (`R = I − 2(N·I)N`) and refracts it with Snell's law (`η = n₁/n₂`). The
-//! reflected and refracted rays look up the cubemap *from the probe's centre* (the classic
-//! environment-map assumption: everything captured is far away compared with the object).
+//! surface normal (`R = I − 2(N·I)N`) and refracts it with Snell's law (`η = n₁/n₂`).
 //!
+//! - **Lookups** ([`RefractiveMaterial::lookup`], [`CubeLookup`]): a ray leaving a point of the
+//!   object reads the probe cubemap either by its direction alone, from the probe centre (the
+//!   classic environment map: everything captured is far away), or, by default, by searching
+//!   the cubemap's distances along the real ray (Szirmay-Kalos et al. 2005; see
+//!   [`optics::lookup`]). Rays that escape everything the probe captured take the probe's sky.
+//! - **The exit surface** ([`RefractiveMaterial::exit`], [`ExitSurface`]): the refracted ray is
+//!   followed through the object to where it leaves (an analytic sphere or box, or the mesh's
+//!   own distance map), refracted again there, and the part Fresnel or total internal
+//!   reflection keeps inside is followed for
+//!   [`internal_bounces`](RefractiveMaterial::internal_bounces) more exits (see
+//!   [`optics::exit`]). [`ExitSurface::None`] is the seed report's single interface.
 //! - **Fresnel.** Reflection is weighted by `F` and refraction by `1 − F`, so no energy is
 //!   created: exact unpolarised dielectric Fresnel by default (Born & Wolf §1.5.2), Schlick's
 //!   approximation (Schlick 1994), or the seed report's `1 − N·V`. The mirror `reflectance`
 //!   `ρ` raises it: `F' = ρ + (1 − ρ)F` (`ρ = 1` is a perfect mirror).
-//! - **Total internal reflection.** Back faces (the eye inside the object) swap the indices;
-//!   beyond the critical angle `arcsin(1/n)` everything is reflected.
+//! - **Total internal reflection.** Beyond the critical angle `arcsin(1/n)` everything is
+//!   reflected: at inner exits, and where the eye is inside the object (back faces).
 //! - **Dispersion.** With a finite Abbe number `V_d`, the index follows the Cauchy fit
 //!   `n(λ) = A + B/λ²` through `n_d` with `n_F − n_C = (n_d − 1)/V_d`
-//!   ([`optics::dispersed_ior`]); the refracted ray is traced per colour channel
-//!   ([`optics::CHANNEL_WAVELENGTHS`]) or at `N` wavelengths weighted to RGB by the CIE colour
-//!   matching functions ([`optics::spectral_samples`]).
+//!   ([`optics::dispersed_ior`]); the whole path through the object is traced per colour
+//!   channel ([`optics::CHANNEL_WAVELENGTHS`]) or at `N` wavelengths weighted to RGB by the CIE
+//!   colour matching functions ([`optics::spectral_samples`]).
 //! - **Absorption.** Beer–Lambert, parameterised as glTF's `KHR_materials_volume`: light keeps
-//!   `attenuation_color` after `attenuation_distance`. The path through the object is
-//!   `thickness · cos θt` for an entering ray (exact for a sphere of diameter `thickness`), and
-//!   the eye distance when the eye is inside.
-//! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·env(T)), base_color, base_color_mix)`.
+//!   `attenuation_color` after `attenuation_distance`, along each inner segment of the path
+//!   (with no exit surface: `thickness · cos θt`, exact for a sphere of diameter `thickness`),
+//!   and over the eye distance when the eye is inside.
+//! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·through), base_color, base_color_mix)`.
 //!
-//! Only the entering interface is modelled; the exit interface (double refraction) is a later
-//! technique. Every formula has a CPU twin in [`optics`](crate::optics)
-//! ([`optics::SurfaceOptics::shade`] is the whole fragment shader), which the tests use to
-//! predict pixels.
+//! Every formula has a CPU twin in [`optics`](crate::optics)
+//! ([`optics::SurfaceOptics::shade_through`] is the whole fragment shader), which the tests use
+//! to predict pixels.
 //!
 //! ## Which cubemap a material samples
 //! The plugin binds [`RefractiveMaterial::environment`] automatically: an entity with
@@ -40,17 +48,58 @@
 use bevy::asset::embedded_asset;
 use bevy::mesh::MeshVertexBufferLayoutRef;
 use bevy::pbr::{MaterialPipeline, MaterialPipelineKey};
-use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::{
     AsBindGroup, AsBindGroupShaderType, RenderPipelineDescriptor, ShaderType, SpecializedMeshPipelineError,
 };
+use bevy::render::storage::ShaderBuffer;
 use bevy::render::texture::GpuImage;
 use bevy::shader::{ShaderDefVal, ShaderRef, load_shader_library};
 
-use crate::optics::{self, DispersionSampling, FresnelModel, MAX_SPECTRAL_SAMPLES, SurfaceOptics};
-use crate::probe::{ProbeCubemap, ProbeSystems};
+use crate::optics::{
+    self, CubeLookup, DispersionSampling, ExitSurface, FresnelModel, MAX_SPECTRAL_SAMPLES, SurfaceOptics,
+};
+
+/// Internal reflections followed by default after the first exit (chosen on the accuracy
+/// chart; see the README).
+pub const DEFAULT_INTERNAL_BOUNCES: u32 = 2;
+
+/// Most internal reflections a material may follow.
+pub const MAX_INTERNAL_BOUNCES: u32 = 8;
+
+/// A 1×1 cube image whose only job is its nearest-texel sampler, bound beside every
+/// material's cubemap: the distance search must read each texel's own distance, never a blend
+/// across a silhouette (AsBindGroup takes samplers from images).
+pub const NEAREST_SAMPLER: Handle<Image> = bevy::asset::uuid_handle!("5b1e8f6a-2c47-4d93-8e0b-7a6c4f2d9e13");
+
+fn nearest_sampler_image() -> Image {
+    use bevy::render::render_resource::{
+        Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
+    };
+    let mut image = Image::new_fill(
+        Extent3d { width: 1, height: 1, depth_or_array_layers: 6 },
+        TextureDimension::D2,
+        &[0, 0, 0, 255],
+        TextureFormat::Rgba8Unorm,
+        bevy::asset::RenderAssetUsages::RENDER_WORLD,
+    );
+    image.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    image.sampler = bevy::image::ImageSampler::nearest();
+    image
+}
+use crate::probe::ProbeSystems;
+
+mod capture_lod;
+mod exit_map;
+mod probes;
+
+pub use capture_lod::{CAPTURE_MIRROR_SEARCH, CaptureShading};
+
+pub use exit_map::{EXIT_MAP_FIRST_LAYER, EXIT_MAP_RESOLUTION};
+
+pub use probes::{PROBE_TABLE, ProbeRow};
 
 /// A surface that reflects and refracts the cubemap of a [`ReflectionProbe`](crate::ReflectionProbe).
 ///
@@ -110,10 +159,45 @@ pub struct RefractiveMaterial {
     /// Path length through the object at normal incidence, in world units (`>= 0`); for a
     /// sphere, its diameter. Only used for absorption.
     pub thickness: f32,
+    /// How reflected and refracted rays find their texel in the cubemap: by direction from
+    /// the probe centre, or by searching the cubemap's distances along the ray (the default;
+    /// see [`CubeLookup`]). A search needs a probe's cubemap: with an `environment` of your
+    /// own it falls back to the centre lookup.
+    pub lookup: CubeLookup,
+    /// How refracted light leaves the object (see [`ExitSurface`]); [`ExitSurface::Auto`]
+    /// (the default) lets the plugin pick the cheapest exact model for the entity's mesh.
+    pub exit: ExitSurface,
+    /// Internal reflections followed after the first exit (with an exit surface): the light
+    /// Fresnel and total internal reflection send back inside. At most
+    /// [`MAX_INTERNAL_BOUNCES`].
+    pub internal_bounces: u32,
+    /// The exit model in use: `exit` resolved for the entity's mesh; set by the plugin.
+    pub exit_resolved: ExitSurface,
+    /// The mesh's distance-and-normal cubemap, for [`ExitSurface::Mesh`]; set by the plugin.
+    #[texture(5, dimension = "cube")]
+    pub exit_map: Option<Handle<Image>>,
+    /// The exit map's centre in the mesh's local space; set by the plugin.
+    pub exit_map_centre: Vec3,
     /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
     #[texture(1, dimension = "cube")]
     #[sampler(2)]
     pub environment: Option<Handle<Image>>,
+    /// The probe's skybox, for rays that escape everything the probe captured; set
+    /// automatically with `environment`.
+    #[texture(3, dimension = "cube")]
+    pub sky: Option<Handle<Image>>,
+    /// The probe's row in the probe table; set automatically with `environment` (`None`: no
+    /// probe, lookups from the cubemap's centre).
+    pub probe_slot: Option<u32>,
+    /// The probe table (probe centres and backgrounds), shared by all materials; leave it as
+    /// the presets set it.
+    #[storage(4, read_only)]
+    pub probe_table: Handle<ShaderBuffer>,
+    /// Carries the nearest-texel sampler the distance search reads distances with (a tiny
+    /// placeholder cube, [`NEAREST_SAMPLER`]); leave it as the presets set it.
+    #[texture(6, dimension = "cube")]
+    #[sampler(7)]
+    pub nearest_sampler: Handle<Image>,
 }
 
 impl Default for RefractiveMaterial {
@@ -137,7 +221,17 @@ impl RefractiveMaterial {
             attenuation_color: Color::WHITE,
             attenuation_distance: f32::INFINITY,
             thickness: 1.0,
+            lookup: CubeLookup::default(),
+            exit: ExitSurface::Auto,
+            internal_bounces: DEFAULT_INTERNAL_BOUNCES,
+            exit_resolved: ExitSurface::None,
+            exit_map: None,
+            exit_map_centre: Vec3::ZERO,
             environment: None,
+            sky: None,
+            probe_slot: None,
+            probe_table: PROBE_TABLE,
+            nearest_sampler: NEAREST_SAMPLER,
         }
     }
 
@@ -201,6 +295,16 @@ impl RefractiveMaterial {
             problems.push(format!("dispersion Spectral({n}) is out of range 2..=9; using {clamped}"));
             m.dispersion = DispersionSampling::Spectral(clamped);
         }
+        if m.internal_bounces > MAX_INTERNAL_BOUNCES {
+            problems.push(format!(
+                "internal_bounces {} is above {MAX_INTERNAL_BOUNCES}; using {MAX_INTERNAL_BOUNCES}",
+                m.internal_bounces
+            ));
+            m.internal_bounces = MAX_INTERNAL_BOUNCES;
+        }
+        let (lookup, problem) = m.lookup.sanitized();
+        m.lookup = lookup;
+        problems.extend(problem);
         for (name, color, max) in [
             ("tint", &mut m.tint, f32::INFINITY),
             ("base_color", &mut m.base_color, f32::INFINITY),
@@ -250,6 +354,7 @@ impl RefractiveMaterial {
             samples,
             absorption,
             thickness: m.thickness,
+            internal_bounces: m.internal_bounces,
         }
     }
 }
@@ -267,6 +372,13 @@ pub struct RefractiveMaterialUniform {
     pub reflectance: f32,
     /// Base colour blend.
     pub base_color_mix: f32,
+    /// Row of the probe table (0 without a probe; then the shader does not read the table).
+    pub probe_slot: u32,
+    /// Exit surface, local space: sphere `xyz` centre, `w` radius; box `xyz` centre; mesh
+    /// `xyz` the exit map's centre.
+    pub exit_a: Vec4,
+    /// Exit surface: box half extents.
+    pub exit_b: Vec4,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -285,6 +397,17 @@ impl AsBindGroupShaderType<RefractiveMaterialUniform> for RefractiveMaterial {
             absorption: o.absorption.extend(o.thickness),
             reflectance: o.reflectance,
             base_color_mix: o.base_color_mix,
+            probe_slot: self.probe_slot.unwrap_or(0),
+            exit_a: match self.exit_resolved {
+                ExitSurface::Sphere { centre, radius } => centre.extend(radius),
+                ExitSurface::Box { centre, .. } => centre.extend(0.0),
+                ExitSurface::Mesh => self.exit_map_centre.extend(0.0),
+                _ => Vec4::ZERO,
+            },
+            exit_b: match self.exit_resolved {
+                ExitSurface::Box { half_extents, .. } => half_extents.extend(0.0),
+                _ => Vec4::ZERO,
+            },
             samples,
         }
     }
@@ -311,6 +434,12 @@ pub struct RefractiveMaterialKey {
     pub environment: bool,
     /// Whether the medium absorbs (Beer–Lambert).
     pub absorption: bool,
+    /// Search steps `(linear, secant)` of a distance search; `None`: lookups by direction
+    /// from the centre (also when no probe is bound).
+    pub search: Option<(u8, u8)>,
+    /// [`ExitSurface::shader_index`] of the model in use (0: one interface), and the internal
+    /// bounces after the first exit.
+    pub exit: (u8, u8),
 }
 
 impl From<&RefractiveMaterial> for RefractiveMaterialKey {
@@ -322,6 +451,18 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
             fresnel: o.fresnel.shader_index() as u8,
             environment: material.environment.is_some(),
             absorption: o.absorption != Vec3::ZERO,
+            exit: {
+                let model = material.exit_resolved;
+                let usable = model != ExitSurface::Mesh || material.exit_map.is_some();
+                let index = if usable && !(o.reflectance >= 1.0) { model.shader_index() as u8 } else { 0 };
+                (index, o.internal_bounces.min(MAX_INTERNAL_BOUNCES) as u8)
+            },
+            search: match (material.lookup.sanitized().0, material.probe_slot) {
+                (CubeLookup::Search { linear_steps, secant_steps }, Some(_)) => {
+                    Some((linear_steps as u8, secant_steps as u8))
+                }
+                _ => None,
+            },
         }
     }
 }
@@ -342,6 +483,25 @@ impl RefractiveMaterialKey {
             if on {
                 defs.push(name.into());
             }
+        }
+        // Always defined: the preprocessor evaluates `#if` even inside an inactive `#ifdef`.
+        defs.push(ShaderDefVal::UInt("PRISM_EXIT".into(), self.exit.0 as u32));
+        defs.push(ShaderDefVal::UInt("PRISM_BOUNCES".into(), self.exit.1 as u32));
+        if self.exit.0 > 0 {
+            defs.push("PRISM_HAS_EXIT".into());
+        }
+        if self.search.is_some() {
+            defs.push("PRISM_SEARCH".into());
+        }
+        // The mesh exit searches the object's own distance map, with the default steps when
+        // the environment is looked up from the centre.
+        let default_steps = match CubeLookup::default() {
+            CubeLookup::Search { linear_steps, secant_steps } => (linear_steps as u8, secant_steps as u8),
+            CubeLookup::Centre => (8, 4),
+        };
+        if let Some((linear, secant)) = self.search.or((self.exit.0 == 3).then_some(default_steps)) {
+            defs.push(ShaderDefVal::UInt("PRISM_LINEAR_STEPS".into(), linear as u32));
+            defs.push(ShaderDefVal::UInt("PRISM_SECANT_STEPS".into(), secant as u32));
         }
         defs
     }
@@ -395,11 +555,45 @@ pub struct RefractiveMaterialPlugin;
 impl Plugin for RefractiveMaterialPlugin {
     fn build(&self, app: &mut App) {
         load_shader_library!(app, "optics.wgsl");
+        load_shader_library!(app, "lookup.wgsl");
+        load_shader_library!(app, "exit.wgsl");
         embedded_asset!(app, "refractive.wgsl");
         app.add_plugins(MaterialPlugin::<RefractiveMaterial>::default())
             .register_type::<RefractiveMaterial>()
             .register_type::<UseProbe>()
-            .add_systems(PostUpdate, (report_bad_materials, bind_probe_cubemaps).after(ProbeSystems::Update));
+            .add_plugins((probes::plugin, exit_map::plugin, capture_lod::plugin))
+            .add_systems(
+                PostUpdate,
+                (
+                    (
+                        report_bad_materials,
+                        (
+                            probes::update_probe_table,
+                            exit_map::update_exit_maps,
+                            probes::bind_materials,
+                            capture_lod::update_capture_twins,
+                        )
+                            .chain(),
+                    )
+                        .after(ProbeSystems::Update)
+                        .before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
+                    capture_lod::swap_twins_into_captures.after(ProbeSystems::ExcludeSelf),
+                ),
+            );
+    }
+
+    fn finish(&self, app: &mut App) {
+        if let Some(mut images) = app.world_mut().get_resource_mut::<Assets<Image>>() {
+            let _ = images.insert(NEAREST_SAMPLER.id(), nearest_sampler_image());
+        }
+    }
+}
+
+/// The vertex positions of a triangle mesh, if it has them as `Float32x3`.
+fn mesh_positions(mesh: &Mesh) -> Option<Vec<Vec3>> {
+    match mesh.attribute(Mesh::ATTRIBUTE_POSITION)? {
+        bevy::mesh::VertexAttributeValues::Float32x3(p) => Some(p.iter().map(|p| Vec3::from(*p)).collect()),
+        _ => None,
     }
 }
 
@@ -409,9 +603,11 @@ fn report_bad_materials(
     mut events: MessageReader<AssetEvent<RefractiveMaterial>>,
     materials: Res<Assets<RefractiveMaterial>>,
     users: Query<(Entity, &MeshMaterial3d<RefractiveMaterial>)>,
+    copies: Res<capture_lod::TwinMaterials>,
 ) {
     for event in events.read() {
         if let AssetEvent::Added { id } | AssetEvent::Modified { id } = event
+            && !copies.is_copy(*id)
             && let Some(material) = materials.get(*id)
         {
             let problems = material.sanitized().1;
@@ -423,56 +619,6 @@ fn report_bad_materials(
             for problem in problems {
                 warn!("RefractiveMaterial {id} (entities [{}]): {problem}", entities.join(", "));
             }
-        }
-    }
-}
-
-/// Points each material at the cubemap of its entity's probe.
-fn bind_probe_cubemaps(
-    mut objects: Query<(Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>)>,
-    cubemaps: Query<&ProbeCubemap>,
-    parents: Query<&ChildOf>,
-    mut materials: ResMut<Assets<RefractiveMaterial>>,
-) {
-    // Material asset -> the cubemap it was bound to this frame (first entity wins).
-    let mut bound: HashMap<AssetId<RefractiveMaterial>, AssetId<Image>> = HashMap::default();
-    for (entity, mut handle, use_probe) in &mut objects {
-        let probe = match use_probe {
-            Some(UseProbe(p)) => Some(*p),
-            None => {
-                core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| cubemaps.contains(*e))
-            }
-        };
-        let Some(cubemap) = probe.and_then(|p| cubemaps.get(p).ok()) else {
-            continue;
-        };
-        let cube_id = cubemap.image.id();
-        match bound.get(&handle.id()) {
-            None => {
-                bound.insert(handle.id(), cube_id);
-            }
-            Some(other) if *other == cube_id => {}
-            Some(_) => {
-                // Shared with an entity of another probe: this entity gets its own copy.
-                let Some(original) = materials.get(&handle.0) else { continue };
-                let mut copy = original.clone();
-                copy.environment = Some(cubemap.image.clone());
-                info!(
-                    "RefractiveMaterial {} is shared by entities of different probes; \
-                     {entity} gets its own copy",
-                    handle.id()
-                );
-                let new = materials.add(copy);
-                bound.insert(new.id(), cube_id);
-                handle.0 = new;
-                continue;
-            }
-        }
-        if let Some(material) = materials.get(&handle.0)
-            && material.environment.as_ref().map(|h| h.id()) != Some(cube_id)
-            && let Some(mut material) = materials.get_mut(&handle.0)
-        {
-            material.environment = Some(cubemap.image.clone());
         }
     }
 }

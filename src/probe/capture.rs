@@ -26,8 +26,8 @@ use bevy::render::render_resource::{
 use bevy::render::renderer::RenderDevice;
 
 use super::{
-    CAPTURE_ORDER, ProbeBackground, ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeFaceTarget,
-    ProbeSettings, ProbeSystems, ReflectionProbe,
+    CAPTURE_ORDER, CaptureDistance, ProbeBackground, ProbeCapture, ProbeCubemap, ProbeFaceCamera,
+    ProbeFaceTarget, ProbeSettings, ProbeSky, ProbeSystems, ReflectionProbe,
 };
 use crate::cubemap::{self, FACE_NAMES, face_rotation};
 
@@ -101,7 +101,7 @@ fn despawn_capture(commands: &mut Commands, probe: Entity, capture: &ProbeCaptur
     for camera in capture.cameras {
         commands.entity(camera).try_despawn();
     }
-    commands.entity(probe).try_remove::<(ProbeCapture, ProbeCubemap, ProbeRejected)>();
+    commands.entity(probe).try_remove::<(ProbeCapture, ProbeCubemap, ProbeSky, ProbeRejected)>();
 }
 
 fn teardown_on_remove(
@@ -122,7 +122,7 @@ fn sync_probe_settings(
         (Entity, Ref<ReflectionProbe>, Option<Ref<RenderLayers>>, Option<&ProbeCapture>, Has<ProbeRejected>),
         Without<ProbeFaceCamera>,
     >,
-    mut cameras: Query<(&mut Projection, &mut RenderLayers), With<ProbeFaceCamera>>,
+    mut cameras: Query<(&mut Projection, &mut RenderLayers, &mut CaptureDistance), With<ProbeFaceCamera>>,
     mut images: ResMut<Assets<Image>>,
     device: Option<Res<RenderDevice>>,
 ) {
@@ -155,7 +155,7 @@ fn sync_probe_settings(
         let projection = capture_projection(&settings);
         match capture {
             Some(capture) if capture.settings.resolution == settings.resolution => {
-                update_views(&mut cameras, capture, &projection, &view_layers);
+                update_views(&mut cameras, capture, &settings, &projection, &view_layers);
                 commands.entity(entity).insert(ProbeCapture { settings, ..capture.clone() });
             }
             _ => {
@@ -188,15 +188,17 @@ fn capture_projection(settings: &ProbeSettings) -> Projection {
 
 /// Same textures: new planes and layers on the existing views.
 fn update_views(
-    cameras: &mut Query<(&mut Projection, &mut RenderLayers), With<ProbeFaceCamera>>,
+    cameras: &mut Query<(&mut Projection, &mut RenderLayers, &mut CaptureDistance), With<ProbeFaceCamera>>,
     capture: &ProbeCapture,
+    settings: &ProbeSettings,
     projection: &Projection,
     layers: &RenderLayers,
 ) {
     for camera in capture.cameras {
-        if let Ok((mut p, mut l)) = cameras.get_mut(camera) {
+        if let Ok((mut p, mut l, mut d)) = cameras.get_mut(camera) {
             *p = projection.clone();
             *l = layers.clone();
+            d.near = settings.near;
         }
     }
 }
@@ -218,7 +220,13 @@ fn build_views(
             .spawn((
                 Name::new(format!("ReflectionProbe {probe} face {}", FACE_NAMES[face])),
                 ProbeFaceCamera { probe, face: face as u8 },
-                Camera3d::default(),
+                // The distance pass reads the depth buffer.
+                Camera3d {
+                    depth_texture_usages: (TextureUsages::RENDER_ATTACHMENT | TextureUsages::TEXTURE_BINDING)
+                        .into(),
+                    ..default()
+                },
+                CaptureDistance { near: settings.near },
                 Camera { order: CAPTURE_ORDER, is_active: false, ..default() },
                 RenderTarget::Image(face_images[face].clone().into()),
                 Hdr,
@@ -267,6 +275,16 @@ impl Background {
     }
 
     /// What `probe` shows, given the scene's.
+    /// What the material needs of it.
+    fn sky(&self) -> ProbeSky {
+        ProbeSky {
+            skybox: self.skybox.as_ref().and_then(|s| s.image.clone()),
+            brightness: self.skybox.as_ref().map_or(0.0, |s| s.brightness) * self.exposure.exposure(),
+            rotation: self.skybox.as_ref().map_or(Quat::IDENTITY, |s| s.rotation),
+            clear: self.clear.to_linear(),
+        }
+    }
+
     fn of_probe(probe: &ReflectionProbe, scene: &Background) -> Self {
         match &probe.background {
             ProbeBackground::Scene => scene.clone(),
@@ -287,7 +305,7 @@ type FaceView<'a> =
 /// Moves the capture cameras to their probe and applies its background.
 fn follow_probes(
     mut commands: Commands,
-    mut probes: Query<(Entity, &ReflectionProbe, &GlobalTransform, &mut ProbeCapture)>,
+    mut probes: Query<(Entity, &ReflectionProbe, &GlobalTransform, &mut ProbeCapture, Option<&ProbeSky>)>,
     mut cameras: Query<FaceCameraItem, (With<ProbeFaceCamera>, Without<ProbeCapture>)>,
     scene_cameras: Query<
         (Entity, &Camera, Option<&Skybox>, Option<&Exposure>),
@@ -296,7 +314,7 @@ fn follow_probes(
     clear_color: Res<ClearColor>,
 ) {
     let scene = Background::of_scene(scene_cameras.iter(), &clear_color);
-    for (entity, probe, transform, mut capture) in &mut probes {
+    for (entity, probe, transform, mut capture, sky) in &mut probes {
         let position = transform.translation();
         let finite = position.is_finite() && transform.affine().is_finite();
         if finite != capture.transform_ok {
@@ -304,6 +322,10 @@ fn follow_probes(
             capture.transform_ok = finite;
         }
         let background = Background::of_probe(probe, &scene);
+        let new_sky = background.sky();
+        if sky != Some(&new_sky) {
+            commands.entity(entity).insert(new_sky);
+        }
         for (face, &camera) in capture.cameras.iter().enumerate() {
             let Ok(view) = cameras.get_mut(camera) else { continue };
             apply_to_view(&mut commands, camera, view, face, finite.then_some(position), &background);

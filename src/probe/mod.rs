@@ -11,9 +11,10 @@
 //!   cycle, validation of the probe's settings, and self-exclusion;
 //! - `update` (main world): which faces render this frame ([`ProbeUpdate`], [`ProbeStats`]);
 //!   the home of a per-frame face budget;
-//! - `render` (render world): the copy of the freshly rendered faces into the sampled
-//!   [`ProbeCubemap`], placed after all captures and before every other camera, which makes
-//!   multi-bounce reflections deterministic.
+//! - `render` (render world): the distance pass that stores each texel's distance in its alpha
+//!   channel, and the copy of the freshly rendered faces into the sampled [`ProbeCubemap`],
+//!   placed after all captures and before every other camera, which makes multi-bounce
+//!   reflections deterministic.
 //!
 //! Their systems run in the [`ProbeSystems`] sets, ordered once by [`ProbePlugin`]; order your
 //! own systems against those sets.
@@ -34,6 +35,7 @@ use bevy::camera::visibility::{RenderLayers, VisibilitySystems};
 use bevy::light::SimulationLightSystems;
 use bevy::prelude::*;
 use bevy::render::extract_component::ExtractComponent;
+use bevy::render::render_resource::ShaderType;
 use bevy::transform::TransformSystems;
 
 pub use update::{ProbeStats, ProbeUpdate};
@@ -122,6 +124,15 @@ pub enum ProbeBackground {
 /// `image` is a 6-layer cube image in the crate's [`cubemap::FORMAT`](crate::cubemap::FORMAT)
 /// (`Rgba16Float`), faces in [layer order](crate::cubemap), usable wherever Bevy takes a
 /// cubemap (a material's `texture_cube`, a `Skybox`). Before its first capture it is black.
+///
+/// **RGB** is the linear radiance the capture saw (scaled by the scene camera's exposure, as
+/// Bevy's own views are). **Alpha** is the distance, in world units, from the probe centre to
+/// the surface that texel sees, or
+/// [`BACKGROUND_DISTANCE`](crate::cubemap::BACKGROUND_DISTANCE) where only the background
+/// (sky or clear colour) was seen: a distance map in the sense of Szirmay-Kalos et al. 2005.
+/// Half-float precision: relative error ≤ 2⁻¹¹ (0.05 %, 5 mm at 10 m). Bilinear filtering
+/// blends distances across silhouettes into surfaces that are not there: read distances with
+/// a nearest-texel sampler, as the material's search does.
 #[derive(Component, Clone, Debug, Reflect)]
 #[reflect(Component, Debug, Clone)]
 pub struct ProbeCubemap {
@@ -129,6 +140,26 @@ pub struct ProbeCubemap {
     pub image: Handle<Image>,
     /// Its face size in texels (the validated [`ReflectionProbe::resolution`]).
     pub resolution: u32,
+}
+
+/// What a probe's captures show behind all geometry, resolved from its
+/// [`ProbeBackground`] and the scene camera, kept up to date by the plugin on the probe entity.
+///
+/// A cubemap texel that saw only this background is `clear` or, with a `skybox`, the skybox
+/// in direction `rotation⁻¹ · d` (Bevy's convention) times `brightness`. Materials use it for
+/// rays that leave everything the probe captured: exact for a background at infinity.
+#[derive(Component, Clone, Debug, PartialEq, Reflect)]
+#[reflect(Component, Debug, Clone)]
+pub struct ProbeSky {
+    /// The skybox cubemap, if there is one (it covers the clear colour everywhere).
+    pub skybox: Option<Handle<Image>>,
+    /// Skybox brightness times the capture views' exposure: the factor from skybox texels to
+    /// cubemap texels.
+    pub brightness: f32,
+    /// The skybox's rotation.
+    pub rotation: Quat,
+    /// The clear colour (linear), where there is no skybox.
+    pub clear: LinearRgba,
 }
 
 /// Marks one of a probe's six capture cameras.
@@ -196,6 +227,13 @@ pub(crate) struct ProbeFaceTarget {
     pub layer: u32,
 }
 
+/// On a capture camera: what the distance pass needs (extracted, and uploaded as a uniform).
+#[derive(Component, Clone, Copy, Debug, ExtractComponent, ShaderType)]
+pub(crate) struct CaptureDistance {
+    /// Near plane of the view.
+    pub near: f32,
+}
+
 /// Sets up probe capture; added by [`PrismPlugin`](crate::PrismPlugin).
 pub struct ProbePlugin;
 
@@ -204,6 +242,7 @@ impl Plugin for ProbePlugin {
         app.register_type::<ReflectionProbe>()
             .register_type::<ProbeCubemap>()
             .register_type::<ProbeFaceCamera>()
+            .register_type::<ProbeSky>()
             .configure_sets(
                 PostUpdate,
                 (

@@ -2,6 +2,7 @@
 
 use bevy::prelude::*;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
+use bevy_prism::optics::exit::SphereInterior;
 use bevy_prism::prelude::*;
 
 /// Background of every test scene (linear RGB), distinct from every object colour.
@@ -249,6 +250,30 @@ impl Backdrop {
     }
 }
 
+/// `material` looking up its cubemap from the centre. The refraction tests use it: a sphere
+/// of glass is a lens that magnifies the cubemap's texel blur where rays converge (a search
+/// finds the true ray's hit, through that blur), and what they test is the optics.
+pub fn centre_lookup(material: RefractiveMaterial) -> RefractiveMaterial {
+    RefractiveMaterial { lookup: bevy_prism::optics::CubeLookup::Centre, ..material }
+}
+
+/// `material` refracting at its entering surface only, looking up from the centre: the tests
+/// of the single-interface formulas (Fresnel at the entry, dispersion of one refraction).
+pub fn one_interface(material: RefractiveMaterial) -> RefractiveMaterial {
+    RefractiveMaterial { exit: bevy_prism::optics::ExitSurface::None, ..centre_lookup(material) }
+}
+
+/// [`predict_sphere`] for a material with [`one_interface`].
+pub fn predict_sphere_single<'a>(
+    backdrop: &'a Backdrop,
+    optics: &'a bevy_prism::optics::SurfaceOptics,
+    camera: &'a Transform,
+    center: Vec3,
+    radius: f32,
+) -> impl Fn(u32, u32) -> Option<Vec3> + 'a {
+    predict_sphere_through(move |o, d| backdrop.radiance(o, d), optics, camera, center, radius, false)
+}
+
 /// Counts texels with a NaN/infinite channel, and texels that are exactly black.
 pub fn bad_texels(image: &LinearImage) -> (usize, usize) {
     let black = image.pixels.iter().filter(|p| p.truncate() == Vec3::ZERO).count();
@@ -256,8 +281,10 @@ pub fn bad_texels(image: &LinearImage) -> (usize, usize) {
 }
 
 /// Predicts the main view of a scene with one refractive sphere (with its own probe at its
-/// centre) in front of a backdrop: the material's CPU shading model with the environment as
-/// the probe sees it, and the backdrop seen directly elsewhere.
+/// centre, its material looking up from the centre: [`centre_lookup`]) in front of a
+/// backdrop: the material's CPU shading model, light refracted through the sphere (the exit
+/// model `Auto` picks for a sphere mesh) and leaving it seeing the environment as the probe
+/// centre sees it, and the backdrop seen directly elsewhere.
 pub fn predict_sphere(
     backdrop: &Backdrop,
     optics: &bevy_prism::optics::SurfaceOptics,
@@ -276,13 +303,28 @@ pub fn predict_sphere_in(
     center: Vec3,
     radius: f32,
 ) -> impl Fn(u32, u32) -> Option<Vec3> {
+    predict_sphere_through(radiance, optics, camera, center, radius, true)
+}
+
+/// The sphere's pixels through both interfaces (`exit`) or the entering one only, every ray
+/// leaving it looked up from the centre.
+fn predict_sphere_through(
+    radiance: impl Fn(Vec3, Vec3) -> Vec3,
+    optics: &bevy_prism::optics::SurfaceOptics,
+    camera: &Transform,
+    center: Vec3,
+    radius: f32,
+    exit: bool,
+) -> impl Fn(u32, u32) -> Option<Vec3> {
     let eye = camera.translation;
     move |x, y| {
         let dir = pixel_ray(camera, x, y, VIEW);
         Some(match hit_sphere(eye, dir, center, radius) {
             Some(t) => {
                 let p = eye + dir * t;
-                optics.shade(dir, p - center, t, |d| radiance(center, d))
+                let interior = SphereInterior { centre: center, radius };
+                let interior = exit.then_some(&interior as &dyn bevy_prism::optics::exit::Interior);
+                optics.shade_through(p, dir, p - center, t, interior, &|_, d, _| radiance(center, d))
             }
             None => radiance(eye, dir),
         })

@@ -193,6 +193,21 @@ fn regression_diamond() {
     assert_within_recorded_flip("diamond");
 }
 
+#[test]
+fn regression_sphere_corner() {
+    assert_within_recorded_flip("sphere_corner");
+}
+
+#[test]
+fn regression_tilted_slab() {
+    assert_within_recorded_flip("tilted_slab");
+}
+
+#[test]
+fn regression_glass_slab() {
+    assert_within_recorded_flip("glass_slab");
+}
+
 /// Reflections of reflections build up one generation per frame: in the seed scene (mirrors
 /// and glass seeing each other) one captured frame leaves the other objects black in each
 /// reflection, four come closer to the path tracer. (Between the facing mirrors the lookup from

@@ -6,6 +6,8 @@
 mod common;
 #[cfg(feature = "eval")]
 mod evaluation;
+mod exit;
+mod lookup;
 mod memory;
 mod probe_capture;
 mod probe_lifecycle;

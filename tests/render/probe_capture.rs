@@ -221,6 +221,9 @@ fn facing_material() -> RefractiveMaterial {
         tint: Color::linear_rgb(TINT, TINT, TINT),
         base_color: Color::linear_rgb(BASE.x, BASE.y, BASE.z),
         base_color_mix: MIX,
+        // The bounce rule under test assumes each mirror sees the other whole: the lookup
+        // from the centre (a search would let oblique rays escape past the edges).
+        lookup: bevy_prism::optics::CubeLookup::Centre,
         ..RefractiveMaterial::mirror()
     }
 }
@@ -367,7 +370,8 @@ fn use_probe_shares_one_probe_between_objects() {
         bad.len(),
         &bad[..bad.len().min(5)]
     );
-    assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 1, "no material copies");
+    // The material and the simplified copy captures draw (material::CaptureShading).
+    assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 2, "no per-entity material copies");
 }
 
 /// Lights light the captures: a matte white box facing a directional light that shines along
@@ -400,4 +404,85 @@ fn lights_light_the_captures() {
     let want = albedo * illuminance / core::f32::consts::PI * Exposure::default().exposure();
     let got = rgb(r.read_probe_face(probe, 0).unwrap().mean_uv(0.45, 0.45, 0.55, 0.55));
     assert!(near(got, want, 0.01), "lit face {got}, Lambert predicts {want}");
+}
+
+/// Captures draw glass and mirrors with the simplified copy of their material (no internal
+/// reflection; glass looks up by direction, mirrors search at most 4+2), every other view the
+/// material itself; with `CaptureShading::Full` captures draw the materials as they are.
+#[test]
+fn captures_draw_simplified_materials() {
+    use bevy::camera::visibility::VisibleEntities;
+    use bevy_prism::material::{CAPTURE_MIRROR_SEARCH, CaptureShading};
+    use bevy_prism::optics::CubeLookup;
+    use bevy_prism::probe::ProbeFaceCamera;
+    for shading in [CaptureShading::Simplified, CaptureShading::Full] {
+        let mut r = renderer();
+        r.world_mut().insert_resource(shading);
+        let ball = mesh(&mut r, sphere(0.5));
+        let glass =
+            refractive(&mut r, RefractiveMaterial { internal_bounces: 3, ..RefractiveMaterial::glass() });
+        let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+        let glass = r
+            .world_mut()
+            .spawn((
+                ball.clone(),
+                glass,
+                ReflectionProbe { resolution: 32, ..default() },
+                Transform::from_xyz(1.0, 0.0, 0.0),
+            ))
+            .id();
+        let mirror = r
+            .world_mut()
+            .spawn((
+                ball,
+                mirror,
+                ReflectionProbe { resolution: 32, ..default() },
+                Transform::from_xyz(-1.0, 0.0, 0.0),
+            ))
+            .id();
+        spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
+        warm_up(&mut r);
+        r.step(2);
+        // (entity, lookup, internal bounces) of every RefractiveMaterial a view draws.
+        let world = r.world_mut();
+        let mut views = world.query::<(Option<&ProbeFaceCamera>, &VisibleEntities, &Camera)>();
+        let mut drawn = |capture: bool| {
+            let mut out = Vec::new();
+            for (face, visible, camera) in views.iter(world) {
+                if face.is_some() != capture || !camera.is_active {
+                    continue;
+                }
+                for e in visible.get(core::any::TypeId::of::<Mesh3d>()) {
+                    if let Some(m) = world.get::<MeshMaterial3d<RefractiveMaterial>>(*e) {
+                        let m = world.resource::<Assets<RefractiveMaterial>>().get(&m.0).unwrap();
+                        out.push((*e, m.lookup, m.internal_bounces, m.reflectance >= 1.0));
+                    }
+                }
+            }
+            out
+        };
+        let main = drawn(false);
+        let captures = drawn(true);
+        let mut main_entities: Vec<_> = main.iter().map(|d| d.0).collect();
+        main_entities.sort();
+        let mut want = vec![glass, mirror];
+        want.sort();
+        assert_eq!(main_entities, want, "{shading:?}: the main view draws the objects themselves");
+        assert!(main.iter().all(|d| d.1 == CubeLookup::default()), "{main:?}");
+        // Each probe sees the other object (its own is excluded).
+        assert!(captures.iter().any(|d| d.3) && captures.iter().any(|d| !d.3), "{captures:?}");
+        for (e, lookup, bounces, is_mirror) in captures {
+            match shading {
+                CaptureShading::Simplified => {
+                    assert!(e != glass && e != mirror, "captures draw the twins, not {e}");
+                    let want = if is_mirror { CAPTURE_MIRROR_SEARCH } else { CubeLookup::Centre };
+                    assert_eq!((lookup, bounces), (want, 0));
+                }
+                CaptureShading::Full => {
+                    assert!(e == glass || e == mirror, "captures draw the objects themselves, not {e}");
+                    assert_eq!(lookup, CubeLookup::default());
+                }
+            }
+        }
+    }
 }

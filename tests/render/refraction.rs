@@ -9,18 +9,28 @@ use crate::common::*;
 
 const EYE: Vec3 = Vec3::new(0.0, 0.0, 4.0);
 
-fn scene(
+/// The sphere scene; `single`: the material refracts at its entering surface only.
+fn scene_with(
     backdrop: &Backdrop,
     material: RefractiveMaterial,
+    single: bool,
 ) -> (bevy_prism::headless::HeadlessRenderer, Transform) {
     let mut r = renderer();
     backdrop.spawn(&mut r);
+    let material = if single { one_interface(material) } else { centre_lookup(material) };
     spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 128);
     let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
     r.settle(20);
     r.step(2);
     assert!(r.exit_requested().is_none(), "render error");
     (r, camera)
+}
+
+fn scene(
+    backdrop: &Backdrop,
+    material: RefractiveMaterial,
+) -> (bevy_prism::headless::HeadlessRenderer, Transform) {
+    scene_with(backdrop, material, false)
 }
 
 /// A BK7 sphere in front of four coloured quadrants shows them displaced and inverted (the
@@ -70,14 +80,21 @@ fn fresnel_rim_brightens_towards_grazing() {
         let c = unlit(&mut r, color);
         r.world_mut().spawn((m, c, Transform::from_xyz(x, 0.0, 0.0)));
     }
-    let material = RefractiveMaterial { abbe: f32::INFINITY, ..RefractiveMaterial::glass() };
+    // Fresnel at the entering surface: one interface, as the formulas below assume.
+    let material = one_interface(RefractiveMaterial { abbe: f32::INFINITY, ..RefractiveMaterial::glass() });
     let optics = material.optics();
     spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material.clone(), 128);
     let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
     r.settle(20);
     r.step(2);
     let view = r.read_main_view().unwrap();
-    let predict = predict_sphere_in(radiance, &optics, &camera, Vec3::ZERO, 1.0);
+    let predict = |x, y| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        Some(match hit_sphere(EYE, dir, Vec3::ZERO, 1.0) {
+            Some(t) => optics.shade(dir, EYE + dir * t, t, |d| radiance(Vec3::ZERO, d)),
+            None => radiance(EYE, dir),
+        })
+    };
     assert_matches(&view, &predict, 0.03, 2.0);
 
     // Along the horizontal radius to the right rim (the last pixel may be partly covered),
@@ -132,9 +149,10 @@ fn dispersion_separates_channels_at_an_edge() {
     };
     let material = RefractiveMaterial { ior: 1.5, abbe: 5.0, ..RefractiveMaterial::glass() };
     let optics = material.optics();
-    let (mut r, camera) = scene(&backdrop, material);
+    // The dispersion of one refraction (the exit's is tested in `exit`).
+    let (mut r, camera) = scene_with(&backdrop, material, true);
     let view = r.read_main_view().unwrap();
-    let predict = predict_sphere(&backdrop, &optics, &camera, Vec3::ZERO, 1.0);
+    let predict = predict_sphere_single(&backdrop, &optics, &camera, Vec3::ZERO, 1.0);
     assert_matches(&view, &predict, 0.04, 2.0);
 
     // Along the middle row, find where each channel's edge crosses half brightness inside the
@@ -174,10 +192,17 @@ fn spectral_dispersion_matches_prediction() {
     let plain = RefractiveMaterial { abbe: f32::INFINITY, ..material.clone() }.optics();
     let per_channel =
         RefractiveMaterial { dispersion: DispersionSampling::PerChannel, ..material.clone() }.optics();
-    let (mut r, camera) = scene(&backdrop, material);
+    let (mut r, camera) = scene_with(&backdrop, material, true);
     let view = r.read_main_view().unwrap();
     for without in [&plain, &per_channel] {
-        assert_sphere_shows(&view, &backdrop, &camera, &optics, without, 0.03, 20);
+        assert_matches_effect(
+            &view,
+            predict_sphere_single(&backdrop, &optics, &camera, Vec3::ZERO, 1.0),
+            predict_sphere_single(&backdrop, without, &camera, Vec3::ZERO, 1.0),
+            0.03,
+            2.0,
+            20,
+        );
     }
 }
 

@@ -12,12 +12,19 @@ use bevy_prism::prelude::*;
 use crate::common::*;
 
 fn settle(r: &mut HeadlessRenderer, name: &str) -> LinearImage {
+    let view = settle_any(r, name);
+    assert_eq!(bad_texels(&view), (0, 0), "NaN/Inf or black texels");
+    view
+}
+
+/// [`settle`] where black texels are predicted (light trapped inside an object).
+fn settle_any(r: &mut HeadlessRenderer, name: &str) -> LinearImage {
     r.settle(20);
     r.step(2);
     assert!(r.exit_requested().is_none(), "render error");
     let view = r.read_main_view().unwrap();
     dump(name, &view);
-    assert_eq!(bad_texels(&view), (0, 0), "NaN/Inf or black texels");
+    assert_eq!(view.non_finite_count(), 0, "NaN/Inf texels");
     view
 }
 
@@ -72,7 +79,7 @@ fn normal_and_grazing_incidence() {
             // Closer than the camera's near plane (0.1 in depth) the pane is clipped.
             let depth = t * dir.dot(*camera.forward());
             Some(if t > 0.0 && depth > 0.1 && p.abs().max_element() <= half {
-                optics.shade(dir, normal, t, |d| backdrop.radiance(Vec3::ZERO, d))
+                optics.shade_at(p, dir, normal, t, |o, d| backdrop.radiance(o, d))
             } else {
                 backdrop.radiance(eye, dir)
             })
@@ -100,7 +107,9 @@ fn normal_and_grazing_incidence() {
 }
 
 /// The eye inside a glass sphere: rays hitting the surface beyond the critical angle (41.8°)
-/// are totally reflected; the others refract out. Both regions match the prediction.
+/// are totally reflected; the others refract out. Both regions match the prediction. Inside
+/// a sphere a totally reflected ray meets the surface at the same angle every time: it is
+/// trapped, and the view there is black, as ray tracing predicts (and reality shows).
 #[test]
 fn eye_inside_glass_sees_total_internal_reflection() {
     let backdrop = Backdrop::quadrants(6.0, 20.0);
@@ -116,7 +125,7 @@ fn eye_inside_glass_sees_total_internal_reflection() {
     // more steeply and leave, rays turned towards it are totally reflected.
     let eye = Vec3::new(0.0, 0.0, 1.4);
     let camera = spawn_camera(&mut r, eye, Vec3::new(-2.0, 0.0, 1.4));
-    let view = settle(&mut r, "inside");
+    let view = settle_any(&mut r, "inside");
     let critical = optics::critical_angle(1.5, 1.0).unwrap();
     let mut tir = 0;
     let predict = |x, y| {
@@ -125,7 +134,9 @@ fn eye_inside_glass_sees_total_internal_reflection() {
         let b = eye.dot(dir);
         let t = -b + (b * b - eye.length_squared() + 4.0).sqrt();
         let p = eye + dir * t;
-        Some(optics.shade(dir, p, t, |d| backdrop.radiance(Vec3::ZERO, d)))
+        let interior = bevy_prism::optics::exit::SphereInterior { centre: Vec3::ZERO, radius: 2.0 };
+        let env = bevy_prism::optics::lookup::by_throughput(|o, d| backdrop.radiance(o, d), Vec3::ZERO);
+        Some(optics.shade_through(p, dir, p, t, Some(&interior), &env))
     };
     for y in 0..VIEW {
         for x in 0..VIEW {
@@ -174,7 +185,7 @@ fn broken_normals_render_finite() {
         let p = eye + dir * (-eye.z / dir.z);
         let on_quad = p.y.abs() <= 1.0 && ((-1.6..=-0.1).contains(&p.x) || (0.1..=1.6).contains(&p.x));
         Some(if on_quad {
-            optics.shade(dir, Vec3::ZERO, 4.0, |d| backdrop.radiance(Vec3::ZERO, d))
+            optics.shade_at(p, dir, Vec3::ZERO, 4.0, |o, d| backdrop.radiance(o, d))
         } else {
             backdrop.radiance(eye, dir)
         })
@@ -194,7 +205,7 @@ fn extreme_indices_and_dispersion() {
         let optics = material.optics();
         let mut r = renderer();
         backdrop.spawn(&mut r);
-        spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material.clone(), 128);
+        spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, centre_lookup(material.clone()), 128);
         let camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
         let view = settle(&mut r, &format!("extreme_{}", material.ior));
         assert_matches(&view, predict_sphere(&backdrop, &optics, &camera, Vec3::ZERO, 1.0), 0.04, 2.5);

@@ -1,15 +1,23 @@
 //! The render-world side of probes: what happens to the captured faces on the GPU.
 //!
+//! - `distance`: the distance pass, which writes each face texel's distance from the probe
+//!   centre into its alpha channel;
 //! - `copy`: the face-to-cubemap copy, placed so that multi-bounce reflections are
 //!   deterministic.
 
 mod copy;
+mod distance;
 
 use bevy::prelude::*;
 use bevy::render::extract_component::ExtractComponentPlugin;
 
-use super::ProbeFaceTarget;
+use super::{CaptureDistance, ProbeFaceTarget};
 
 pub(super) fn plugin(app: &mut App) {
-    app.add_plugins((ExtractComponentPlugin::<ProbeFaceTarget>::default(), copy::plugin));
+    app.add_plugins((
+        ExtractComponentPlugin::<ProbeFaceTarget>::default(),
+        ExtractComponentPlugin::<CaptureDistance>::default(),
+        distance::plugin,
+        copy::plugin,
+    ));
 }

@@ -18,7 +18,13 @@
 //! - absorption: the Beer–Lambert law in the `KHR_materials_volume` parameterisation
 //!   (attenuation colour reached after the attenuation distance).
 
+pub mod exit;
+pub mod lookup;
+
 use bevy::math::{Vec3, Vec4};
+
+pub use exit::ExitSurface;
+pub use lookup::CubeLookup;
 
 /// Fraunhofer d line (helium), the wavelength `n_d` is quoted at, in nanometres.
 pub const LAMBDA_D: f32 = 587.56;
@@ -232,6 +238,8 @@ pub struct SurfaceOptics {
     /// Path length through the medium at normal incidence (a sphere's diameter); the path of
     /// a ray refracted at angle θt is `thickness · cos θt`, exact for spheres.
     pub thickness: f32,
+    /// Internal reflections followed after the first exit (with an exit surface).
+    pub internal_bounces: u32,
 }
 
 impl SurfaceOptics {
@@ -241,6 +249,40 @@ impl SurfaceOptics {
     /// radiance of the environment in a world direction. Mirrors `fragment` in
     /// `refractive.wgsl`.
     pub fn shade(&self, incident: Vec3, normal: Vec3, eye_distance: f32, env: impl Fn(Vec3) -> Vec3) -> Vec3 {
+        self.shade_at(Vec3::ZERO, incident, normal, eye_distance, |_, d| env(d))
+    }
+
+    /// [`shade`](Self::shade) at surface point `position`, where `env(origin, direction)`
+    /// gives the radiance arriving along the ray from `origin` (the lookups of
+    /// [`lookup`](lookup::lookup) with the background of escaped rays), with one refracting
+    /// interface and every ray looked up alike.
+    pub fn shade_at(
+        &self,
+        position: Vec3,
+        incident: Vec3,
+        normal: Vec3,
+        eye_distance: f32,
+        env: impl Fn(Vec3, Vec3) -> Vec3,
+    ) -> Vec3 {
+        self.shade_through(position, incident, normal, eye_distance, None, &|o, d, _| env(o, d))
+    }
+
+    /// The whole fragment shader: [`shade_at`](Self::shade_at), and with an `interior` (the
+    /// exit surface, [`exit`]) the refracted light followed through the object, out of it
+    /// and through [`internal_bounces`](Self::internal_bounces) internal reflections.
+    /// `env(origin, direction, throughput)` also gets the fraction of the pixel's light the
+    /// ray carries: the shader searches only rays of at least
+    /// [`SEARCH_MIN_THROUGHPUT`](lookup::SEARCH_MIN_THROUGHPUT) and reads the others by
+    /// direction ([`lookup::by_throughput`] builds such an `env`).
+    pub fn shade_through(
+        &self,
+        position: Vec3,
+        incident: Vec3,
+        normal: Vec3,
+        eye_distance: f32,
+        interior: Option<&dyn exit::Interior>,
+        env: &dyn Fn(Vec3, Vec3, f32) -> Vec3,
+    ) -> Vec3 {
         let len2 = normal.length_squared();
         let mut n = if len2 > 1e-12 && len2 < 1e30 { normal / len2.sqrt() } else { -incident };
         let inside = n.dot(incident) > 0.0;
@@ -248,13 +290,29 @@ impl SurfaceOptics {
             n = -n;
         }
         let cos_i = (-n.dot(incident)).clamp(0.0, 1.0);
-        let reflected = env(reflect(incident, n));
         let mut reflect_weight = Vec3::ZERO;
         let mut refracted = Vec3::ZERO;
         if self.reflectance >= 1.0 {
             reflect_weight = Vec3::ONE;
         } else {
             for (weight, ior) in &self.samples {
+                let path = exit::InnerPath {
+                    ior: *ior,
+                    fresnel: self.fresnel,
+                    bounces: self.internal_bounces,
+                    absorption: self.absorption,
+                };
+                if inside && let Some(interior) = interior {
+                    // The eye is inside: this point is an exit; what reflects stays inside.
+                    let (out, f, inner) = path.split(incident, -n);
+                    let f = self.reflectance + (1.0 - self.reflectance) * f;
+                    let leaving = out.map_or(Vec3::ZERO, |t| env(position, t, 1.0 - f));
+                    let staying =
+                        exit::InnerPath { bounces: self.internal_bounces.saturating_sub(1), ..path }
+                            .radiance(interior, position, inner, f, env);
+                    refracted += *weight * ((1.0 - f) * leaving + f * staying);
+                    continue;
+                }
                 let (n_i, n_t) = if inside { (*ior, 1.0) } else { (1.0, *ior) };
                 // Total internal reflection reflects everything, whatever the Fresnel model.
                 let Some(t) = refract(incident, n, n_i / n_t) else {
@@ -264,14 +322,21 @@ impl SurfaceOptics {
                 let f = fresnel(self.fresnel, cos_i, n_i, n_t);
                 let f = self.reflectance + (1.0 - self.reflectance) * f;
                 reflect_weight += *weight * f;
-                let mut light = env(t);
-                if !inside {
-                    let cos_t = (-n.dot(t)).max(0.0);
-                    light *= (-self.absorption * self.thickness * cos_t).exp();
-                }
+                let light = match interior {
+                    Some(interior) if !inside => path.radiance(interior, position, t, 1.0 - f, env),
+                    _ => {
+                        let mut light = env(position, t, 1.0 - f);
+                        if !inside {
+                            let cos_t = (-n.dot(t)).max(0.0);
+                            light *= (-self.absorption * self.thickness * cos_t).exp();
+                        }
+                        light
+                    }
+                };
                 refracted += *weight * (1.0 - f) * light;
             }
         }
+        let reflected = env(position, reflect(incident, n), reflect_weight.max_element());
         let mut color = self.tint * (reflect_weight * reflected + refracted);
         if inside {
             // All light reaching the eye crossed the medium from this point.
@@ -420,6 +485,7 @@ mod tests {
             samples: vec![(Vec3::ONE, ior)],
             absorption: Vec3::ZERO,
             thickness: 1.0,
+            internal_bounces: 0,
         };
         let env = |d: Vec3| if d.z < 0.0 { Vec3::new(1.0, 0.0, 0.0) } else { Vec3::new(0.0, 0.0, 1.0) };
         let i = Vec3::new(0.3, 0.0, -1.0).normalize();

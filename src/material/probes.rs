@@ -1,0 +1,258 @@
+//! Which probe a material samples, what the shader knows about each probe, and which exit
+//! surface a material uses for its entity's mesh.
+//!
+//! [`bind_materials`] points every [`RefractiveMaterial`] at its entity's probe (the probe's
+//! cubemap, its sky and its slot in the probe table) and resolves its exit model. The probe table is one storage
+//! buffer ([`PROBE_TABLE`], shared by every material) with a row per live probe: its world
+//! centre (the origin of distance searches) and its background (for rays that escape). Rows
+//! are rewritten only when a probe moves or its background changes, so a moving probe
+//! re-prepares no material; only when the table outgrows its buffer are the materials that
+//! use it prepared again (once per doubling).
+
+use bevy::asset::uuid_handle;
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use bevy::render::render_resource::ShaderType;
+use bevy::render::storage::ShaderBuffer;
+
+use super::{RefractiveMaterial, UseProbe};
+use crate::optics::ExitSurface;
+use crate::probe::{ProbeCubemap, ProbeSky};
+
+/// The probe table every [`RefractiveMaterial`] binds (its `probe_table` field).
+pub const PROBE_TABLE: Handle<ShaderBuffer> = uuid_handle!("0d4c2a57-7b3e-4f21-9a61-3c8e9f1b2d40");
+
+/// Rows the table starts with; it doubles when full.
+const INITIAL_ROWS: usize = 16;
+
+/// One row of the probe table, as `lookup.wgsl`'s `Probe`.
+#[derive(ShaderType, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ProbeRow {
+    /// World position of the probe (`w` unused).
+    pub centre: Vec4,
+    /// `rgb`: the factor from skybox texels to cubemap texels; `w`: 1 with a skybox.
+    pub sky: Vec4,
+    /// The clear colour (linear), where there is no skybox.
+    pub clear: Vec4,
+    /// World direction to skybox direction (Bevy's skybox `rotation⁻¹`).
+    pub sky_from_world: Mat3,
+}
+
+impl ProbeRow {
+    fn new(centre: Vec3, sky: &ProbeSky) -> Self {
+        Self {
+            centre: centre.extend(1.0),
+            sky: Vec3::splat(sky.brightness).extend(sky.skybox.is_some() as u32 as f32),
+            clear: sky.clear.to_vec4(),
+            sky_from_world: Mat3::from_quat(sky.rotation.inverse()),
+        }
+    }
+}
+
+/// Slots of the probe table, main world.
+#[derive(Resource, Default)]
+pub(super) struct ProbeTable {
+    slots: HashMap<Entity, u32>,
+    free: Vec<u32>,
+    rows: Vec<ProbeRow>,
+}
+
+impl ProbeTable {
+    fn slot(&mut self, probe: Entity) -> u32 {
+        if let Some(&slot) = self.slots.get(&probe) {
+            return slot;
+        }
+        let next = self.slots.len() as u32;
+        let slot = self.free.pop().unwrap_or(next);
+        self.slots.insert(probe, slot);
+        slot
+    }
+}
+
+pub(super) fn plugin(app: &mut App) {
+    app.init_resource::<ProbeTable>().init_resource::<ResolvedExits>();
+    if let Some(mut buffers) = app.world_mut().get_resource_mut::<Assets<ShaderBuffer>>() {
+        let _ = buffers.insert(PROBE_TABLE.id(), ShaderBuffer::from(vec![ProbeRow::default(); INITIAL_ROWS]));
+    }
+}
+
+/// Keeps the probe table's rows in step with the probes.
+pub(super) fn update_probe_table(
+    probes: Query<(Entity, &GlobalTransform, &ProbeSky), With<ProbeCubemap>>,
+    mut table: ResMut<ProbeTable>,
+    mut buffers: ResMut<Assets<ShaderBuffer>>,
+    mut materials: ResMut<Assets<RefractiveMaterial>>,
+) {
+    let table = &mut *table;
+    let free = &mut table.free;
+    table.slots.retain(|probe, slot| {
+        let live = probes.contains(*probe);
+        if !live {
+            free.push(*slot);
+        }
+        live
+    });
+    let mut dirty = false;
+    let old_rows = table.rows.len();
+    for (probe, transform, sky) in &probes {
+        let slot = table.slot(probe) as usize;
+        if slot >= table.rows.len() {
+            let rows = (slot + 1).next_power_of_two().max(INITIAL_ROWS);
+            table.rows.resize(rows, ProbeRow::default());
+        }
+        let row = ProbeRow::new(transform.translation(), sky);
+        if table.rows[slot] != row {
+            table.rows[slot] = row;
+            dirty = true;
+        }
+    }
+    if !dirty {
+        return;
+    }
+    if let Some(mut buffer) = buffers.get_mut(PROBE_TABLE.id()) {
+        buffer.set_data(table.rows.clone());
+    }
+    if table.rows.len() > old_rows.max(INITIAL_ROWS) {
+        // A bigger buffer is a new GPU buffer: the bind groups that hold the old one are
+        // rebuilt.
+        let users: Vec<_> =
+            materials.iter().filter(|(_, m)| m.probe_slot.is_some()).map(|(id, _)| id).collect();
+        for id in users {
+            if let Some(material) = materials.get_mut(id) {
+                material.into_inner();
+            }
+        }
+    }
+}
+
+/// What the plugin sets on an entity's material: its probe's cubemap, sky and table slot
+/// (when it has a probe), and its exit model for the entity's mesh.
+#[derive(Clone, PartialEq)]
+struct Binding {
+    probe: Option<(Handle<Image>, Option<Handle<Image>>, Option<u32>)>,
+    exit: ExitSurface,
+    exit_map: Option<(Handle<Image>, Vec3)>,
+}
+
+impl Binding {
+    fn holds(&self, m: &RefractiveMaterial) -> bool {
+        let probe = self.probe.as_ref().is_none_or(|(cube, sky, slot)| {
+            m.environment.as_ref().map(|h| h.id()) == Some(cube.id())
+                && m.sky == *sky
+                && m.probe_slot == *slot
+        });
+        let map = self.exit_map.as_ref().map(|(h, c)| (h.id(), *c));
+        probe
+            && m.exit_resolved == self.exit
+            && m.exit_map.as_ref().map(|h| h.id()) == map.map(|m| m.0)
+            && map.is_none_or(|(_, c)| m.exit_map_centre == c)
+    }
+
+    fn apply(&self, m: &mut RefractiveMaterial) {
+        if let Some((cube, sky, slot)) = &self.probe {
+            m.environment = Some(cube.clone());
+            m.sky = sky.clone();
+            m.probe_slot = *slot;
+        }
+        m.exit_resolved = self.exit;
+        m.exit_map = self.exit_map.as_ref().map(|(h, _)| h.clone());
+        if let Some((_, centre)) = self.exit_map {
+            m.exit_map_centre = centre;
+        }
+    }
+}
+
+/// The exit models [`ExitSurface::Auto`] picks, by mesh (forgotten when a mesh changes).
+#[derive(Resource, Default)]
+pub(super) struct ResolvedExits(HashMap<AssetId<Mesh>, ExitSurface>);
+
+/// Points each material at its entity's probe (cubemap, sky, table slot) and exit model. A
+/// material shared by entities that need different bindings is copied for each further one
+/// (logged once per copy): a material binds one cubemap and one exit surface.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn bind_materials(
+    mut objects: Query<
+        (Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&Mesh3d>),
+        Without<super::capture_lod::CaptureTwin>,
+    >,
+    probes: Query<(&ProbeCubemap, &ProbeSky)>,
+    cubemaps: Query<&ProbeCubemap>,
+    parents: Query<&ChildOf>,
+    table: Res<ProbeTable>,
+    meshes: Res<Assets<Mesh>>,
+    mut mesh_events: MessageReader<AssetEvent<Mesh>>,
+    mut resolved: ResMut<ResolvedExits>,
+    mut exit_maps: ResMut<super::exit_map::ExitMaps>,
+    mut materials: ResMut<Assets<RefractiveMaterial>>,
+) {
+    for event in mesh_events.read() {
+        if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
+            resolved.0.remove(id);
+        }
+    }
+    // Material asset -> the binding of the first entity that uses it this frame.
+    let mut bound: HashMap<AssetId<RefractiveMaterial>, Binding> = HashMap::default();
+    for (entity, mut handle, use_probe, mesh) in &mut objects {
+        let Some(material) = materials.get(&handle.0) else { continue };
+        let probe = match use_probe {
+            Some(UseProbe(p)) => Some(*p),
+            None => {
+                core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| probes.contains(*e))
+            }
+        };
+        let probe = probe.and_then(|p| {
+            probes
+                .get(p)
+                .ok()
+                .map(|(cube, sky)| (cube.image.clone(), sky.skybox.clone(), table.slots.get(&p).copied()))
+        });
+        let mut exit = match (material.exit, mesh) {
+            (ExitSurface::Auto, Some(mesh)) => match resolved.0.get(&mesh.id()) {
+                Some(exit) => *exit,
+                // A mesh still loading refracts at one interface until it is there.
+                None => match meshes.get(mesh.id()).and_then(super::mesh_positions) {
+                    Some(positions) => {
+                        *resolved.0.entry(mesh.id()).or_insert(ExitSurface::Auto.resolve(&positions))
+                    }
+                    None => ExitSurface::None,
+                },
+            },
+            (ExitSurface::Auto, None) => ExitSurface::None,
+            (other, _) => other,
+        };
+        let exit_map = match (exit, mesh) {
+            (ExitSurface::Mesh, Some(mesh)) => exit_maps.get(&mesh.0, &cubemaps),
+            _ => None,
+        };
+        if exit == ExitSurface::Mesh && exit_map.is_none() {
+            // Until its exit map is captured, the object refracts at one interface.
+            exit = ExitSurface::None;
+        }
+        let binding = Binding { probe, exit, exit_map };
+        match bound.get(&handle.id()) {
+            None => {
+                bound.insert(handle.id(), binding.clone());
+            }
+            Some(other) if *other == binding => continue,
+            Some(_) => {
+                // Shared with an entity that needs another binding: this entity gets a copy.
+                let mut copy = material.clone();
+                binding.apply(&mut copy);
+                info!(
+                    "RefractiveMaterial {} is shared by entities of different probes or exit surfaces; \
+                     {entity} gets its own copy",
+                    handle.id()
+                );
+                let new = materials.add(copy);
+                bound.insert(new.id(), binding);
+                handle.0 = new;
+                continue;
+            }
+        }
+        if !binding.holds(material)
+            && let Some(mut material) = materials.get_mut(&handle.0)
+        {
+            binding.apply(&mut material);
+        }
+    }
+}

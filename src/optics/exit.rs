@@ -1,0 +1,304 @@
+//! The exit surface: light refracted into an object leaves it again, the CPU twin of
+//! `material/exit.wgsl`.
+//!
+//! The seed report refracted only the entering surface. With an [`ExitSurface`], the ray
+//! refracted at the entry point is followed inside: it meets the exit surface, where Fresnel
+//! splits it into a transmitted part, which leaves (and looks up the environment from the exit
+//! point), and a reflected part, which stays inside for the next exit, up to
+//! [`internal_bounces`](crate::RefractiveMaterial::internal_bounces) more times. Beyond the
+//! critical angle everything is reflected (total internal reflection). Light keeps
+//! `exp(−σ·ℓ)` along each inner segment of length `ℓ` (Beer–Lambert); what is still inside
+//! after the last bounce is dropped, so no light is ever created.
+//!
+//! Exit models, from the cheapest:
+//! - [`ExitSurface::None`]: one interface (the refracted ray looks up the environment from the
+//!   entry point), the seed report's model;
+//! - [`ExitSurface::Sphere`], [`ExitSurface::Box`]: analytic proxies in the mesh's local space,
+//!   exact for spheres and boxes, the cheapest model for near-convex meshes;
+//! - [`ExitSurface::Mesh`]: the object's own distance-and-normal cubemap, captured once in its
+//!   local space (Szirmay-Kalos et al., "Approximate Ray-Tracing on the GPU with Distance
+//!   Impostors", 2005: the same distance search as the environment lookups, inside out). Exact
+//!   for shapes every point of whose surface the map's centre sees; concavities the centre does
+//!   not see (an ear behind a head) and parts thinner than a texel are where it breaks;
+//! - [`ExitSurface::Auto`]: the plugin picks one of those from the entity's mesh.
+
+use bevy::math::{Quat, Vec3};
+
+use super::{FresnelModel, fresnel, reflect, refract};
+
+/// How light refracted into an object leaves it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, bevy::reflect::Reflect)]
+pub enum ExitSurface {
+    /// Only the entering surface refracts.
+    None,
+    /// A sphere in the mesh's local space.
+    Sphere {
+        /// Centre (local).
+        centre: Vec3,
+        /// Radius (local units).
+        radius: f32,
+    },
+    /// An axis-aligned box in the mesh's local space.
+    Box {
+        /// Centre (local).
+        centre: Vec3,
+        /// Half the size along each local axis.
+        half_extents: Vec3,
+    },
+    /// The mesh itself, through its distance-and-normal cubemap.
+    Mesh,
+    /// Chosen by the plugin from the entity's mesh: a sphere if every vertex lies on the
+    /// bounding sphere of its bounding box's centre, a box if every vertex lies on its bounding
+    /// box's faces, else the mesh.
+    #[default]
+    Auto,
+}
+
+impl ExitSurface {
+    /// The model [`Auto`](Self::Auto) picks for a mesh with these vertex positions (local
+    /// space): a sphere if every vertex lies within 1 % of the sphere around its bounding box's
+    /// centre that touches the box (and the box is a cube), a box if every vertex is a corner
+    /// of its bounding box, else the mesh. Other models are returned as they are.
+    pub fn resolve(self, positions: &[Vec3]) -> ExitSurface {
+        if self != ExitSurface::Auto {
+            return self;
+        }
+        let Some(first) = positions.first() else { return ExitSurface::None };
+        let (lo, hi) = positions.iter().fold((*first, *first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let (centre, half) = ((lo + hi) / 2.0, (hi - lo) / 2.0);
+        let radius = half.max_element();
+        if radius <= 0.0 || !half.is_finite() {
+            return ExitSurface::None;
+        }
+        let tolerance = 0.01 * radius;
+        if half.min_element() <= tolerance {
+            // No inside (a plane, a sheet): one interface.
+            return ExitSurface::None;
+        }
+        let cube = half.max_element() - half.min_element() <= tolerance;
+        if cube && positions.iter().all(|p| (p.distance(centre) - radius).abs() <= tolerance) {
+            return ExitSurface::Sphere { centre, radius };
+        }
+        if positions.iter().all(|p| ((*p - centre).abs() - half).abs().max_element() <= tolerance) {
+            return ExitSurface::Box { centre, half_extents: half };
+        }
+        ExitSurface::Mesh
+    }
+
+    /// The model's index in the shader (`PRISM_EXIT`): 0 none, 1 sphere, 2 box, 3 mesh.
+    pub fn shader_index(self) -> u32 {
+        match self {
+            ExitSurface::None | ExitSurface::Auto => 0,
+            ExitSurface::Sphere { .. } => 1,
+            ExitSurface::Box { .. } => 2,
+            ExitSurface::Mesh => 3,
+        }
+    }
+}
+
+/// A closed shape a ray can leave: where and through which outward normal.
+pub trait Interior {
+    /// Distance along `dir` (unit) from `origin` (inside) to where the ray leaves, and the
+    /// outward unit normal there; `None` if it never leaves (origin outside, degenerate shape).
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)>;
+}
+
+/// A sphere in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereInterior {
+    /// Centre.
+    pub centre: Vec3,
+    /// Radius.
+    pub radius: f32,
+}
+
+impl Interior for SphereInterior {
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let oc = origin - self.centre;
+        let b = oc.dot(dir);
+        let disc = b * b - oc.length_squared() + self.radius * self.radius;
+        if disc < 0.0 || self.radius <= 0.0 {
+            return None;
+        }
+        let t = (-b + disc.sqrt()).max(0.0);
+        let normal = (oc + t * dir) / self.radius;
+        Some((t, normal.normalize_or(dir)))
+    }
+}
+
+/// A box turned by `rotation`, in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxInterior {
+    /// Centre.
+    pub centre: Vec3,
+    /// Orientation.
+    pub rotation: Quat,
+    /// Half extents along the box's own axes.
+    pub half: Vec3,
+}
+
+impl Interior for BoxInterior {
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let inv = self.rotation.inverse();
+        let (o, d) = (inv * (origin - self.centre), inv * dir);
+        // The nearest of the three far slab planes.
+        let mut best = (f32::INFINITY, Vec3::ZERO);
+        for axis in 0..3 {
+            if d[axis].abs() < 1e-12 {
+                continue;
+            }
+            let wall = self.half[axis] * d[axis].signum();
+            let t = (wall - o[axis]) / d[axis];
+            if t < best.0 {
+                let mut n = Vec3::ZERO;
+                n[axis] = d[axis].signum();
+                best = (t, n);
+            }
+        }
+        (best.0.is_finite() && self.half.min_element() > 0.0)
+            .then(|| (best.0.max(0.0), self.rotation * best.1))
+    }
+}
+
+/// What follows a ray inside a medium of index `ior` (outside: 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InnerPath {
+    /// Index of refraction of the medium.
+    pub ior: f32,
+    /// Fresnel formula at the exit.
+    pub fresnel: FresnelModel,
+    /// Internal reflections followed after the first exit.
+    pub bounces: u32,
+    /// Absorption coefficient per unit length, per channel.
+    pub absorption: Vec3,
+}
+
+impl InnerPath {
+    /// The radiance that leaves `interior` for a ray travelling inside it from `origin` along
+    /// unit `dir` that carries `throughput` of the pixel's light, `env(origin, direction,
+    /// throughput)` giving what a ray leaving the object sees (see
+    /// [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through)).
+    pub fn radiance(
+        &self,
+        interior: &dyn Interior,
+        origin: Vec3,
+        dir: Vec3,
+        throughput: f32,
+        env: &dyn Fn(Vec3, Vec3, f32) -> Vec3,
+    ) -> Vec3 {
+        let (mut o, mut d) = (origin, dir);
+        let mut weight = Vec3::ONE;
+        let mut out = Vec3::ZERO;
+        for _ in 0..=self.bounces {
+            let Some((t, normal)) = interior.exit(o, d) else {
+                // No exit (a degenerate proxy): the ray goes on as if the object were not there.
+                return out + weight * env(o, d, throughput * weight.max_element());
+            };
+            let p = o + t * d;
+            weight *= (-self.absorption * t).exp();
+            let (transmitted, f, inner) = self.split(d, normal);
+            if let Some(t_out) = transmitted {
+                out += weight * (1.0 - f) * env(p, t_out, throughput * weight.max_element() * (1.0 - f));
+            }
+            weight *= f;
+            (o, d) = (p, inner);
+        }
+        out
+    }
+
+    /// At an exit with outward `normal`: the transmitted direction (none on total internal
+    /// reflection), the reflected fraction, and the reflected (inner) direction.
+    pub fn split(&self, dir: Vec3, normal: Vec3) -> (Option<Vec3>, f32, Vec3) {
+        let facing = -normal;
+        let inner = reflect(dir, facing);
+        match refract(dir, facing, self.ior) {
+            Some(t) => (Some(t), fresnel(self.fresnel, dir.dot(normal), self.ior, 1.0), inner),
+            None => (None, 1.0, inner),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn path(ior: f32, bounces: u32) -> InnerPath {
+        InnerPath { ior, fresnel: FresnelModel::Exact, bounces, absorption: Vec3::ZERO }
+    }
+
+    #[test]
+    fn auto_picks_the_cheapest_exact_model() {
+        use bevy::mesh::{Mesh, VertexAttributeValues};
+        use bevy::prelude::{Cuboid, Cylinder, MeshBuilder, Meshable, Sphere};
+        let positions = |mesh: Mesh| match mesh.attribute(Mesh::ATTRIBUTE_POSITION) {
+            Some(VertexAttributeValues::Float32x3(p)) => p.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>(),
+            _ => unreachable!(),
+        };
+        let sphere = ExitSurface::Auto.resolve(&positions(Sphere::new(0.7).mesh().uv(32, 16)));
+        assert!(
+            matches!(sphere, ExitSurface::Sphere { radius, .. } if (radius - 0.7).abs() < 1e-4),
+            "{sphere:?}"
+        );
+        let cuboid = ExitSurface::Auto.resolve(&positions(Cuboid::new(1.0, 0.2, 3.0).mesh().build()));
+        assert!(
+            matches!(cuboid, ExitSurface::Box { half_extents, .. } if half_extents.abs_diff_eq(Vec3::new(0.5, 0.1, 1.5), 1e-5))
+        );
+        assert_eq!(
+            ExitSurface::Auto.resolve(&positions(Cylinder::new(0.5, 1.0).mesh().build())),
+            ExitSurface::Mesh
+        );
+        assert_eq!(ExitSurface::None.resolve(&[]), ExitSurface::None);
+        assert_eq!(ExitSurface::Auto.resolve(&[]), ExitSurface::None);
+    }
+
+    #[test]
+    fn exits_of_spheres_and_boxes() {
+        let s = SphereInterior { centre: Vec3::new(1.0, 0.0, 0.0), radius: 2.0 };
+        let (t, n) = s.exit(Vec3::new(1.0, 0.0, 0.0), Vec3::Y).unwrap();
+        assert!((t - 2.0).abs() < 1e-6 && n.abs_diff_eq(Vec3::Y, 1e-6));
+        let b = BoxInterior {
+            centre: Vec3::ZERO,
+            rotation: Quat::from_rotation_y(0.5),
+            half: Vec3::new(1.0, 2.0, 3.0),
+        };
+        let (t, n) = b.exit(Vec3::ZERO, Vec3::Y).unwrap();
+        assert!((t - 2.0).abs() < 1e-5 && n.abs_diff_eq(Vec3::Y, 1e-5));
+        let x = Quat::from_rotation_y(0.5) * Vec3::X;
+        let (t, n) = b.exit(Vec3::ZERO, x).unwrap();
+        assert!((t - 1.0).abs() < 1e-5 && n.abs_diff_eq(x, 1e-5));
+    }
+
+    /// A slab: light leaves parallel to how it entered, displaced; a sphere at normal
+    /// incidence passes straight through; energy never grows; IOR 1 is invisible.
+    #[test]
+    fn two_interfaces() {
+        let env = |_: Vec3, d: Vec3, _: f32| Vec3::splat(1.0) + d * 0.0;
+        let slab =
+            BoxInterior { centre: Vec3::ZERO, rotation: Quat::IDENTITY, half: Vec3::new(10.0, 0.5, 10.0) };
+        let incident = Vec3::new(0.6, -0.8, 0.0);
+        let inside = refract(incident, Vec3::Y, 1.0 / 1.5).unwrap();
+        let seen = std::cell::RefCell::new(Vec::new());
+        let record = |o: Vec3, d: Vec3, _: f32| {
+            seen.borrow_mut().push((o, d));
+            Vec3::ONE
+        };
+        let light = path(1.5, 0).radiance(&slab, Vec3::new(0.0, 0.5, 0.0), inside, 1.0, &record);
+        let (exit, out) = seen.borrow()[0];
+        assert!(out.abs_diff_eq(incident, 1e-5), "leaves parallel: {out}");
+        assert!((exit.y + 0.5).abs() < 1e-5);
+        assert!(light.x < 1.0 && light.x > 0.9, "one exit keeps 1 − F: {light}");
+        // More bounces add light, never beyond what came in.
+        let more = path(1.5, 8).radiance(&slab, Vec3::new(0.0, 0.5, 0.0), inside, 1.0, &env);
+        assert!(more.x > light.x && more.x <= 1.0 + 1e-5, "{more}");
+        // IOR 1: straight through, all of it.
+        let s = SphereInterior { centre: Vec3::ZERO, radius: 1.0 };
+        let d = Vec3::new(0.3, -0.2, -1.0).normalize();
+        assert!(
+            path(1.0, 0).radiance(&s, Vec3::new(0.0, 0.0, 1.0), d, 1.0, &env).abs_diff_eq(Vec3::ONE, 1e-5)
+        );
+        // Inside a diamond sphere, beyond the critical angle, light is trapped, not created.
+        let grazing = Vec3::new(1.0, 0.0, -0.2).normalize();
+        let trapped = path(2.42, 16).radiance(&s, Vec3::new(0.0, -0.9, 0.0), grazing, 1.0, &env);
+        assert!(trapped.max_element() <= 1.0 + 1e-5, "{trapped}");
+    }
+}

@@ -1,0 +1,339 @@
+//! Cubemap lookups along a ray, the CPU twin of `material/lookup.wgsl`.
+//!
+//! - [`CubeLookup::Centre`]: the classic environment map (Blinn & Newell 1976): the ray's
+//!   direction alone picks the texel, as if everything captured were infinitely far away.
+//! - [`CubeLookup::Search`]: the probe cubemap's alpha channel holds, per texel, the distance
+//!   from the probe centre to the surface it sees (a *distance map*). The ray `p(t) = o + t·R`
+//!   from the shaded point `o` (relative to the probe centre) is marched until it passes
+//!   behind the stored surface, `f(t) = |p(t)| − d(p̂(t)) ≥ 0`, and the crossing is refined
+//!   with secant (regula falsi) steps; the texel in direction `p̂(t)` is the hit. This is the
+//!   search of Szirmay-Kalos et al., "Approximate Ray-Tracing on the GPU with Distance
+//!   Impostors" (CGF 24(3), 2005) and Umenhoffer, Patow & Szirmay-Kalos, "Robust Multiple
+//!   Specular Reflections and Refractions" (GPU Gems 3, ch. 17, 2007), without their
+//!   fixed-point iteration, which converges to the far root on common scenes.
+//!
+//! The linear steps are uniform in `s ∈ (0, 1)` with `t = L·s/(1 − s)`, `L = |o|`: the
+//! direction `p̂(t)` sweeps from `ô` towards `R` in steps that are roughly uniform in angle,
+//! whatever the distances. Past the last step, the surface the centre sees along `R` at
+//! distance `D` bounds the search: `|o + t·R| = D`. A ray that crosses no stored surface, or
+//! ends on a background texel, has escaped: it takes the background in direction `R` (exact
+//! for a background at infinity), which the caller supplies.
+
+use bevy::math::{Vec3, Vec4};
+
+use crate::cubemap::{self, is_background};
+
+/// How a ray picks its texel in a probe cubemap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, bevy::reflect::Reflect)]
+pub enum CubeLookup {
+    /// By direction alone, from the probe centre (one fetch; parallax errors for anything
+    /// near the object).
+    Centre,
+    /// Search the distance map along the ray: `linear_steps` fetches to bracket the hit (plus
+    /// two past the last step), then `secant_steps + 1` to refine it, twice where the first
+    /// bracket straddles a silhouette. Both at most [`MAX_SEARCH_STEPS`].
+    Search {
+        /// Linear steps (bracketing).
+        linear_steps: u32,
+        /// Secant steps (refinement).
+        secant_steps: u32,
+    },
+}
+
+/// Most linear or secant steps a search may take.
+pub const MAX_SEARCH_STEPS: u32 = 64;
+
+impl Default for CubeLookup {
+    /// The default search, chosen on the accuracy chart (see the README).
+    fn default() -> Self {
+        CubeLookup::Search { linear_steps: 8, secant_steps: 4 }
+    }
+}
+
+impl CubeLookup {
+    /// The lookup with step counts inside `1..=MAX_SEARCH_STEPS` linear and
+    /// `0..=MAX_SEARCH_STEPS` secant, and a message if they had to change.
+    pub fn sanitized(self) -> (Self, Option<String>) {
+        match self {
+            CubeLookup::Centre => (self, None),
+            CubeLookup::Search { linear_steps, secant_steps } => {
+                let l = linear_steps.clamp(1, MAX_SEARCH_STEPS);
+                let s = secant_steps.min(MAX_SEARCH_STEPS);
+                let fixed = CubeLookup::Search { linear_steps: l, secant_steps: s };
+                let message = (fixed != self).then(|| {
+                    format!(
+                        "lookup Search {{ linear_steps: {linear_steps}, secant_steps: {secant_steps} }} is out of \
+                         range (1..={MAX_SEARCH_STEPS}, 0..={MAX_SEARCH_STEPS}); using {l} and {s}"
+                    )
+                });
+                (fixed, message)
+            }
+        }
+    }
+}
+
+/// A cube texture sampled with filtering: `rgb` radiance and `a` distance, in a world direction.
+pub trait CubeTexture {
+    /// The filtered texel in world direction `dir` (any length but zero).
+    fn sample(&self, dir: Vec3) -> Vec4;
+    /// The nearest texel in direction `dir`, unfiltered (what the search reads distances
+    /// from); an analytic texture returns [`sample`](Self::sample).
+    fn nearest(&self, dir: Vec3) -> Vec4 {
+        self.sample(dir)
+    }
+}
+
+/// Six square faces of texels in [layer order](crate::cubemap), bilinearly filtered within a
+/// face (the GPU also filters across face edges; predictions avoid the seams).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CubeImage {
+    /// Face size in texels.
+    pub size: u32,
+    /// `6 · size²` texels, face-major, rows top to bottom.
+    pub texels: Vec<Vec4>,
+}
+
+impl CubeImage {
+    fn texel(&self, face: usize, x: i64, y: i64) -> Vec4 {
+        let n = self.size as i64;
+        let (x, y) = (x.clamp(0, n - 1), y.clamp(0, n - 1));
+        self.texels[face * (n * n) as usize + (y * n + x) as usize]
+    }
+}
+
+impl CubeTexture for CubeImage {
+    fn sample(&self, dir: Vec3) -> Vec4 {
+        let (face, u, v) = cubemap::face_uv(dir);
+        let n = self.size as f32;
+        let (px, py) = (u * n - 0.5, v * n - 0.5);
+        let (x0, y0) = (px.floor(), py.floor());
+        let (fx, fy) = (px - x0, py - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let top = self.texel(face, x0, y0).lerp(self.texel(face, x0 + 1, y0), fx);
+        let bottom = self.texel(face, x0, y0 + 1).lerp(self.texel(face, x0 + 1, y0 + 1), fx);
+        top.lerp(bottom, fy)
+    }
+
+    fn nearest(&self, dir: Vec3) -> Vec4 {
+        let (face, u, v) = cubemap::face_uv(dir);
+        let n = self.size as f32;
+        self.texel(face, (u * n).floor() as i64, (v * n).floor() as i64)
+    }
+}
+
+/// Rays carrying less than this fraction of a pixel's light (a dielectric's Fresnel
+/// reflection away from grazing angles, the light that leaves after an internal reflection)
+/// read the cubemap by direction, like [`CubeLookup::Centre`], even when the material searches:
+/// their error is scaled down by their weight, while a search costs a dozen fetches. The
+/// material's reflection at normal incidence (4 % for glass) and the first transmitted exit
+/// (about 90 %) fall on either side; total internal reflection keeps its search.
+pub const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
+
+/// The `env` of [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through) for a
+/// material that searches: `searched(origin, direction)` for rays of at least
+/// [`SEARCH_MIN_THROUGHPUT`], what the probe at `centre` sees along the direction for the
+/// others (`searched` from the centre: the stored texel).
+pub fn by_throughput(
+    searched: impl Fn(Vec3, Vec3) -> Vec3,
+    centre: Vec3,
+) -> impl Fn(Vec3, Vec3, f32) -> Vec3 {
+    move |o, d, throughput| {
+        if throughput >= SEARCH_MIN_THROUGHPUT { searched(o, d) } else { searched(centre, d) }
+    }
+}
+
+/// The texel at `p` (relative to the probe centre), or along `dir` where `p` is the centre.
+fn fetch(cube: &impl CubeTexture, p: Vec3, dir: Vec3) -> Vec4 {
+    cube.sample(if p.length_squared() > 1e-12 { p } else { dir })
+}
+
+/// The radiance `cube` shows along the ray from `origin` (relative to the probe centre) in
+/// unit direction `dir`, with `lookup`; `None` when the ray escapes to the background.
+pub fn lookup(cube: &impl CubeTexture, lookup: CubeLookup, origin: Vec3, dir: Vec3) -> Option<Vec3> {
+    match lookup {
+        CubeLookup::Centre => Some(cube.sample(dir).truncate()),
+        CubeLookup::Search { linear_steps, secant_steps } => {
+            search(cube, origin, dir, linear_steps, secant_steps).map(|c| c.truncate())
+        }
+    }
+}
+
+/// How far from the stored surface (a fraction of its distance) a refined crossing may end
+/// and still count as a hit; farther, the bracket straddled a silhouette (the ray passed
+/// behind an occluder, which the centre sees in front of what the ray meets).
+pub const HIT_TOLERANCE: f32 = 0.03;
+
+/// The search of [`CubeLookup::Search`]: the filtered texel (radiance, distance) the ray hits,
+/// or `None` if it escapes. Mirrors `search` in `lookup.wgsl` step for step: the march and the
+/// refinement read the nearest texel's exact distance ([`CubeTexture::nearest`]; a filtered
+/// distance blends the two sides of a silhouette into a surface that is not there), the hit's
+/// colour is filtered. The linear march keeps the first two crossings, then at most two
+/// brackets are refined (the first crossing, then the second or the bracket past the last
+/// step), so a silhouette costs one refinement more, never one per step.
+pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, secant: u32) -> Option<Vec4> {
+    let o = origin;
+    let f = |t: f32| {
+        let p = o + t * dir;
+        let d = cube.nearest(if p.length_squared() > 1e-12 { p } else { dir }).w;
+        (p.length() - d, d)
+    };
+    let scale = o.length().max(1e-3);
+    // Start in front of the stored surface (the object's own point, excluded from its probe).
+    let (mut t_a, mut f_a) = (0.0, f(0.0).0.min(-1e-4));
+    let mut brackets = Vec::with_capacity(2);
+    for k in 1..=linear {
+        let s = k as f32 / (linear + 1) as f32;
+        let t = scale * s / (1.0 - s);
+        let (fk, _) = f(t);
+        if fk >= 0.0 && f_a < 0.0 && brackets.len() < 2 {
+            brackets.push(((t_a, f_a), (t, fk)));
+        }
+        (t_a, f_a) = (t, fk);
+    }
+    // Beyond the last step the surface the centre sees along `dir` bounds the ray (nothing if
+    // the last step is still behind an occluder, or only background lies that way).
+    let mut tail = None;
+    if f_a < 0.0 {
+        let far = cube.nearest(dir).w;
+        let b = o.dot(dir);
+        let disc = b * b - o.length_squared() + far * far;
+        if !is_background(far) && disc >= 0.0 {
+            let t = (-b + disc.sqrt()).max(t_a);
+            let (ft, d) = f(t);
+            if ft < 0.0 {
+                tail = (!is_background(d)).then_some(t);
+            } else if brackets.len() < 2 {
+                brackets.push(((t_a, f_a), (t, ft)));
+            }
+        }
+    }
+    let hit = brackets.into_iter().find_map(|(a, b)| refine(&f, a, b, secant)).unwrap_or(tail)?;
+    Some(fetch(cube, o + hit * dir, dir))
+}
+
+/// Regula falsi on the bracket `a` (in front, `f < 0`) to `b` (behind, `f ≥ 0`): `Some(t)` of
+/// the hit where the crossing is a surface (`Some(None)`: a background texel, the ray
+/// escapes), `None` where it is a silhouette.
+fn refine(
+    f: &impl Fn(f32) -> (f32, f32),
+    (mut t_a, mut f_a): (f32, f32),
+    (mut t_b, mut f_b): (f32, f32),
+    secant: u32,
+) -> Option<Option<f32>> {
+    for _ in 0..secant {
+        let t = secant_step(t_a, f_a, t_b, f_b);
+        let (ft, _) = f(t);
+        if ft >= 0.0 {
+            (t_b, f_b) = (t, ft);
+        } else {
+            (t_a, f_a) = (t, ft);
+        }
+    }
+    let t = secant_step(t_a, f_a, t_b, f_b);
+    let (ft, d) = f(t);
+    if ft.abs() > HIT_TOLERANCE * d.abs().min(1e4) {
+        return None;
+    }
+    Some((!is_background(d)).then_some(t))
+}
+
+/// Where the line through `(t_a, f_a)` and `(t_b, f_b)` crosses zero (`f_a < 0 ≤ f_b`).
+fn secant_step(t_a: f32, f_a: f32, t_b: f32, f_b: f32) -> f32 {
+    let df = f_b - f_a;
+    if df > 0.0 { t_a - f_a * (t_b - t_a) / df } else { t_b }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A probe at the origin inside an axis-aligned room of half-size `half`, each wall one
+    /// colour, distances exact (no texels: the analytic distance map).
+    struct Room {
+        half: Vec3,
+        centre: Vec3,
+    }
+
+    impl Room {
+        fn hit(&self, o: Vec3, d: Vec3) -> (f32, usize) {
+            let mut best = (f32::INFINITY, 0);
+            for axis in 0..3 {
+                if d[axis].abs() < 1e-9 {
+                    continue;
+                }
+                let wall = self.centre[axis] + self.half[axis] * d[axis].signum();
+                let t = (wall - o[axis]) / d[axis];
+                if t > 0.0 && t < best.0 {
+                    best = (t, 2 * axis + (d[axis] < 0.0) as usize);
+                }
+            }
+            best
+        }
+    }
+
+    impl CubeTexture for Room {
+        fn sample(&self, dir: Vec3) -> Vec4 {
+            let d = dir.normalize();
+            let (t, wall) = self.hit(Vec3::ZERO, d);
+            Vec4::new(wall as f32, 0.0, 0.0, t)
+        }
+    }
+
+    /// In a room, the search finds the wall the ray really hits and the hit point, where the
+    /// centre lookup picks the wall seen from the centre.
+    #[test]
+    fn search_finds_the_wall_the_ray_hits() {
+        let room = Room { half: Vec3::new(2.0, 1.5, 3.0), centre: Vec3::new(0.3, -0.2, 0.1) };
+        let mut worst: f32 = 0.0;
+        for i in 0..200 {
+            let a = i as f32 * 0.37;
+            let o = Vec3::new(a.sin() * 0.9, (a * 1.3).cos() * 0.6, (a * 0.7).sin() * 1.2);
+            let d = Vec3::new((a * 2.1).cos(), (a * 1.7).sin(), (a * 0.9).cos() - 0.2).normalize();
+            let (t_true, wall) = room.hit(o, d);
+            let hit = search(&room, o, d, 16, 8).expect("a closed room has no escape");
+            assert_eq!(hit.x as usize, wall, "ray {i}");
+            // The direction of the found point matches the true hit point's.
+            let true_dir = (o + t_true * d).normalize();
+            let (t_found, _) = room.hit(Vec3::ZERO, true_dir);
+            worst = worst.max((hit.w - t_found).abs() / t_found);
+        }
+        assert!(worst < 1e-3, "relative distance error {worst}");
+        // From off-centre, centre lookups pick other walls for some rays.
+        let o = Vec3::new(1.8, 0.0, 0.0);
+        let d = Vec3::new(0.3, 0.0, -1.0).normalize();
+        assert_ne!(lookup(&room, CubeLookup::Centre, o, d).unwrap().x as usize, room.hit(o, d).1);
+    }
+
+    struct Open;
+
+    impl CubeTexture for Open {
+        fn sample(&self, dir: Vec3) -> Vec4 {
+            // A floor at y = -1 under an open sky.
+            let d = dir.normalize();
+            if d.y < -1e-3 {
+                Vec4::new(1.0, 1.0, 1.0, -1.0 / d.y)
+            } else {
+                Vec4::new(0.0, 0.0, 1.0, cubemap::BACKGROUND_DISTANCE)
+            }
+        }
+    }
+
+    #[test]
+    fn rays_that_miss_everything_escape() {
+        let o = Vec3::new(0.2, 0.0, 0.0);
+        assert_eq!(search(&Open, o, Vec3::Y, 8, 4), None);
+        assert_eq!(search(&Open, o, Vec3::new(1.0, 0.01, 0.0).normalize(), 8, 4), None);
+        let down = search(&Open, o, Vec3::new(0.3, -1.0, 0.0).normalize(), 8, 4).unwrap();
+        assert_eq!(down.truncate(), Vec3::ONE);
+        // The ray's origin at the probe centre: a plain lookup.
+        assert_eq!(search(&Open, Vec3::ZERO, -Vec3::Y, 4, 0).unwrap().w, 1.0);
+    }
+
+    #[test]
+    fn step_counts_are_clamped() {
+        let (l, m) = CubeLookup::Search { linear_steps: 0, secant_steps: 1000 }.sanitized();
+        assert_eq!(l, CubeLookup::Search { linear_steps: 1, secant_steps: MAX_SEARCH_STEPS });
+        assert!(m.unwrap().contains("linear_steps: 0"));
+        assert_eq!(CubeLookup::default().sanitized().1, None);
+    }
+}

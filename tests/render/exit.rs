@@ -1,0 +1,323 @@
+//! Light through objects: two refracting interfaces and internal reflections, predicted pixel
+//! by pixel with exact CPU ray tracing of the geometry (`optics::exit`) and the optics
+//! module's shading model.
+
+use bevy::prelude::*;
+use bevy_prism::headless::{HeadlessRenderer, LinearImage};
+use bevy_prism::optics::ExitSurface;
+use bevy_prism::optics::exit::{BoxInterior, Interior, SphereInterior};
+use bevy_prism::optics::lookup::by_throughput;
+use bevy_prism::prelude::*;
+
+use crate::common::*;
+
+/// A checker wall of `n × n` tiles of side `tile` on the plane `z = −distance`.
+fn checker_wall(distance: f32, tile: f32, n: i32) -> Backdrop {
+    let mut rects = Vec::new();
+    let start = -(n as f32) * tile / 2.0;
+    for i in 0..n {
+        for k in 0..n {
+            let min = Vec2::new(start + i as f32 * tile, start + k as f32 * tile);
+            let colour =
+                if (i + k) % 2 == 0 { Vec3::new(0.9, 0.85, 0.75) } else { Vec3::new(0.1, 0.2, 0.45) };
+            rects.push((min, min + Vec2::splat(tile), colour));
+        }
+    }
+    Backdrop { distance, rects, sky: SKY }
+}
+
+fn glass(ior: f32, exit: ExitSurface) -> RefractiveMaterial {
+    RefractiveMaterial { ior, abbe: f32::INFINITY, exit, ..RefractiveMaterial::glass() }
+}
+
+/// Renders `object` (a mesh with `material` and its own 256² probe) in front of `backdrop`,
+/// seen from `eye`.
+fn render(
+    backdrop: &Backdrop,
+    object: Mesh,
+    transform: Transform,
+    material: RefractiveMaterial,
+    eye: Vec3,
+) -> (HeadlessRenderer, LinearImage, Transform) {
+    let mut r = renderer();
+    backdrop.spawn(&mut r);
+    let m = mesh(&mut r, object);
+    let mat = refractive(&mut r, material);
+    r.world_mut().spawn((m, mat, ReflectionProbe { resolution: 256, ..default() }, transform));
+    let camera = spawn_camera(&mut r, eye, transform.translation);
+    warm_up(&mut r);
+    r.step(3);
+    assert!(r.exit_requested().is_none());
+    let view = r.read_main_view().unwrap();
+    (r, view, camera)
+}
+
+/// Where a ray enters the box of `half` extents turned by `rotation` about the origin, and
+/// the entry face's normal (the box axis along which the entry point lies on the face).
+fn box_entry(rotation: Quat, half: Vec3) -> impl Fn(Vec3, Vec3) -> Option<(f32, Vec3)> + Copy {
+    move |o, d| {
+        let t = hit_oriented_box(o, d, Vec3::ZERO, rotation, half)?;
+        let local = rotation.inverse() * (o + d * t);
+        let axis = (local.abs() / half).max_position();
+        let mut n = Vec3::ZERO;
+        n[axis] = local[axis].signum();
+        Some((t, rotation * n))
+    }
+}
+
+/// Exact prediction: the eye ray enters `interior`, refracts, is followed through it, and
+/// every ray that leaves sees `backdrop` from where it leaves (the rays too faint to search,
+/// from the probe at `probe`).
+fn predict<'a>(
+    backdrop: &'a Backdrop,
+    interior: &'a dyn Interior,
+    entry: impl Fn(Vec3, Vec3) -> Option<(f32, Vec3)> + 'a,
+    optics: &'a bevy_prism::optics::SurfaceOptics,
+    camera: &'a Transform,
+    probe: Vec3,
+) -> impl Fn(u32, u32) -> Option<Vec3> + 'a {
+    let eye = camera.translation;
+    let env = by_throughput(|o, d| backdrop.radiance(o, d), probe);
+    move |x, y| {
+        let dir = pixel_ray(camera, x, y, VIEW);
+        Some(match entry(eye, dir) {
+            Some((t, normal)) => {
+                let p = eye + dir * t;
+                optics.shade_through(p, dir, normal, t, Some(interior), &env)
+            }
+            None => backdrop.radiance(eye, dir),
+        })
+    }
+}
+
+/// Share of the compared pixels that differ from a prediction by more than `tol` (allowing
+/// two pixels of displacement), and the number compared.
+fn off(view: &LinearImage, predict: impl Fn(u32, u32) -> Option<Vec3>, tol: f32) -> (f32, usize) {
+    let (compared, bad) = compare_robust(view, predict, tol);
+    (bad.len() as f32 / compared.max(1) as f32, compared)
+}
+
+/// On the pixels where the one-interface prediction `single` lies outside the 1-pixel
+/// envelope of the two-interface prediction `through` (by more than `tol`), the share of
+/// rendered pixels outside that envelope, and how many such pixels there are.
+fn wrong_where_it_matters(
+    view: &LinearImage,
+    through: &impl Fn(u32, u32) -> Option<Vec3>,
+    single: &impl Fn(u32, u32) -> Option<Vec3>,
+    tol: f32,
+) -> (f32, usize) {
+    let (mut n, mut wrong) = (0, 0);
+    for y in 2..VIEW - 2 {
+        for x in 2..VIEW - 2 {
+            let (Some((lo, hi)), Some(alt)) = (envelope_within(through, x, y, 1), single(x, y)) else {
+                continue;
+            };
+            if alt.cmplt(lo - tol).any() || alt.cmpgt(hi + tol).any() {
+                n += 1;
+                let got = rgb(view.get(x, y));
+                wrong += (got.cmplt(lo - tol).any() || got.cmpgt(hi + tol).any()) as usize;
+            }
+        }
+    }
+    (wrong as f32 / n.max(1) as f32, n)
+}
+
+/// The one-interface prediction (the entering surface only), for the same scene.
+fn predict_single<'a>(
+    backdrop: &'a Backdrop,
+    entry: impl Fn(Vec3, Vec3) -> Option<(f32, Vec3)> + 'a,
+    optics: &'a bevy_prism::optics::SurfaceOptics,
+    camera: &'a Transform,
+) -> impl Fn(u32, u32) -> Option<Vec3> + 'a {
+    let eye = camera.translation;
+    move |x, y| {
+        let dir = pixel_ray(camera, x, y, VIEW);
+        Some(match entry(eye, dir) {
+            Some((t, normal)) => {
+                optics.shade_at(eye + dir * t, dir, normal, t, |o, d| backdrop.radiance(o, d))
+            }
+            None => backdrop.radiance(eye, dir),
+        })
+    }
+}
+
+/// A glass ball before a checker wall: the wall through it is inverted and scaled exactly as
+/// tracing the ray through both surfaces predicts; with one interface it measurably is not.
+#[test]
+fn glass_sphere_inverts_the_wall_as_ray_tracing_does() {
+    let wall = checker_wall(1.5, 0.2, 30);
+    let (centre, radius) = (Vec3::ZERO, 0.5);
+    let interior = SphereInterior { centre, radius };
+    let entry =
+        |o: Vec3, d: Vec3| hit_sphere(o, d, centre, radius).map(|t| (t, (o + d * t - centre) / radius));
+    let mut shares = Vec::new();
+    for exit in [ExitSurface::Auto, ExitSurface::None] {
+        let material = glass(1.5, exit);
+        let optics = material.optics();
+        let (_, view, camera) =
+            render(&wall, sphere(radius), Transform::IDENTITY, material, Vec3::new(0.0, 0.0, 2.5));
+        assert_eq!(bad_texels(&view), (0, 0));
+        let through = predict(&wall, &interior, entry, &optics, &camera, Vec3::ZERO);
+        let single = predict_single(&wall, entry, &optics, &camera);
+        if exit == ExitSurface::Auto {
+            let (share, n) = off(&view, &through, 0.08);
+            assert!(n > 2000 && share < 0.04, "two interfaces: {:.1} % of {n} pixels off", share * 100.0);
+        }
+        shares.push(wrong_where_it_matters(&view, &through, &single, 0.08));
+    }
+    let [(through, n), (single, _)] = [shares[0], shares[1]];
+    assert!(n > 150, "only {n} pixels tell one interface from two");
+    // Measured: 194 telling pixels, 2.1 % wrong with two interfaces, 87.6 % with one.
+    assert!(through < 0.1, "two interfaces: {:.1} % of the {n} telling pixels wrong", through * 100.0);
+    assert!(single > 0.6, "one interface: only {:.1} % of them wrong", single * 100.0);
+}
+
+/// A tilted glass slab shows the wall behind it displaced in parallel, undistorted, by the
+/// offset of two parallel refractions.
+#[test]
+fn glass_slab_shifts_the_wall_in_parallel() {
+    let wall = checker_wall(1.2, 0.15, 40);
+    let half = Vec3::new(0.6, 0.45, 0.12);
+    let rotation = Quat::from_rotation_y(0.6);
+    let transform = Transform::from_rotation(rotation);
+    let interior = BoxInterior { centre: Vec3::ZERO, rotation, half };
+    let entry = box_entry(rotation, half);
+    let material = glass(1.5, ExitSurface::Auto);
+    let optics = material.optics();
+    let (_, view, camera) =
+        render(&wall, Cuboid::from_size(half * 2.0).into(), transform, material, Vec3::new(0.0, 0.0, 2.0));
+    let through = predict(&wall, &interior, entry, &optics, &camera, Vec3::ZERO);
+    let (share, n) = off(&view, &through, 0.08);
+    assert!(n > 2000, "{n}");
+    assert!(share < 0.04, "{:.1} % of pixels off", share * 100.0);
+    let (wrong, telling) =
+        wrong_where_it_matters(&view, &through, &predict_single(&wall, entry, &optics, &camera), 0.08);
+    assert!(
+        telling > 300 && wrong < 0.1,
+        "{:.1} % of the {telling} pixels that show the shift wrong",
+        wrong * 100.0
+    );
+    // The offset itself: straight ahead through the front face, the wall point seen is the
+    // point behind, shifted along the face by t·sin(θ − θt)/cos θt.
+    let (theta, eta) = (0.6f32, 1.0 / 1.5f32);
+    let theta_t = (theta.sin() * eta).asin();
+    let shift = 2.0 * half.z * (theta - theta_t).sin() / theta_t.cos();
+    assert!(shift > 0.05, "the scene must shift the wall visibly ({shift})");
+}
+
+/// A diamond-index cube (turned so that light meets its faces obliquely) reflects inside
+/// totally where ray tracing predicts it, and no pixel is brighter than the brightest thing
+/// the scene shows. (A ball cannot show it: a chord meets both surfaces at the same angle.)
+#[test]
+fn diamond_cube_reflects_inside_and_creates_no_light() {
+    let wall = checker_wall(1.5, 0.25, 24);
+    let half = Vec3::splat(0.35);
+    let rotation = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.5);
+    let interior = BoxInterior { centre: Vec3::ZERO, rotation, half };
+    let entry = box_entry(rotation, half);
+    let material = RefractiveMaterial { internal_bounces: 4, ..glass(2.42, ExitSurface::Auto) };
+    let optics = material.optics();
+    let (_, view, camera) = render(
+        &wall,
+        Cuboid::from_size(half * 2.0).into(),
+        Transform::from_rotation(rotation),
+        material,
+        Vec3::new(0.0, 0.0, 2.5),
+    );
+    let through = predict(&wall, &interior, entry, &optics, &camera, Vec3::ZERO);
+    let (share, n) = off(&view, &through, 0.1);
+    assert!(n > 2000, "{n}");
+    assert!(share < 0.06, "{:.1} % of pixels off", share * 100.0);
+    // Pixels whose light meets the first exit beyond the critical angle.
+    let eye = camera.translation;
+    let path = bevy_prism::optics::exit::InnerPath {
+        ior: 2.42,
+        fresnel: bevy_prism::optics::FresnelModel::Exact,
+        bounces: 0,
+        absorption: Vec3::ZERO,
+    };
+    let trapped = (0..VIEW * VIEW)
+        .filter(|i| {
+            let dir = pixel_ray(&camera, i % VIEW, i / VIEW, VIEW);
+            entry(eye, dir).is_some_and(|(t, normal)| {
+                let inside = bevy_prism::optics::refract(dir, normal, 1.0 / 2.42).unwrap();
+                let (_, out) = interior.exit(eye + dir * t, inside).unwrap();
+                path.split(inside, out).0.is_none()
+            })
+        })
+        .count();
+    assert!(trapped > 200, "the scene must show total internal reflection ({trapped} pixels)");
+    let brightest = wall.rects.iter().map(|r| r.2.max_element()).fold(SKY.max_element(), f32::max);
+    let max = view.pixels.iter().map(|p| p.truncate().max_element()).fold(0.0, f32::max);
+    assert!(max <= brightest + 0.01, "a pixel of {max} exceeds the brightest input {brightest}");
+}
+
+/// Where exits are fragile: IOR 1 is invisible through both surfaces (the wall exactly), the
+/// eye inside a glass box, grazing exits at a ball's rim, a flat glass sheet (no inside) and
+/// a non-convex mesh (a torus, through its exit map): nothing is NaN or black.
+#[test]
+fn exits_stay_finite_where_approximations_break() {
+    let wall = checker_wall(1.5, 0.2, 30);
+    // IOR 1: the wall seen directly, both surfaces and the search invisible.
+    let (_, view, camera) = render(
+        &wall,
+        sphere(0.5),
+        Transform::IDENTITY,
+        glass(1.0, ExitSurface::Auto),
+        Vec3::new(0.0, 0.0, 2.5),
+    );
+    let direct = |x, y| Some(wall.radiance(camera.translation, pixel_ray(&camera, x, y, VIEW)));
+    let (share, _) = off(&view, direct, 0.03);
+    assert!(share < 0.02, "IOR 1 shows {:.1} % of the wall wrong", share * 100.0);
+    // Inside a glass cube, directions whose every component is below cos θc = 0.745 are
+    // trapped by total internal reflection on every face: black, as in reality; elsewhere the
+    // view is not.
+    let (mut r, view, camera) = render(
+        &wall,
+        Cuboid::new(2.0, 2.0, 2.0).into(),
+        Transform::IDENTITY,
+        RefractiveMaterial { internal_bounces: 3, ..glass(1.5, ExitSurface::Auto) },
+        Vec3::new(0.3, 0.2, 0.5),
+    );
+    r.step(1);
+    assert_eq!(view.non_finite_count(), 0);
+    let cos_critical = (1.0f32 - (1.0 / 1.5f32).powi(2)).sqrt();
+    let mut trapped_black = 0;
+    for y in 0..VIEW {
+        for x in 0..VIEW {
+            let d = pixel_ray(&camera, x, y, VIEW);
+            let black = bevy_prism::optics::luminance(rgb(view.get(x, y))) < 1e-3;
+            if d.abs().max_element() > cos_critical + 0.02 {
+                assert!(!black, "inside a box: pixel ({x}, {y}) along {d} can leave but is black");
+            }
+            trapped_black += (black && d.abs().max_element() < cos_critical - 0.02) as usize;
+        }
+    }
+    assert!(trapped_black > 100, "{trapped_black}");
+    let cases: [(&str, Mesh, Transform, Vec3); 3] = [
+        ("grazing rim", sphere(0.5), Transform::from_xyz(0.49, 0.0, 0.0), Vec3::new(0.0, 0.0, 2.5)),
+        (
+            "flat sheet",
+            Plane3d::new(Vec3::Z, Vec2::splat(0.6)).mesh().build(),
+            Transform::IDENTITY,
+            Vec3::new(0.2, 0.1, 2.0),
+        ),
+        (
+            "torus",
+            Torus::new(0.2, 0.5).mesh().build(),
+            Transform::from_rotation(Quat::from_rotation_x(1.2)),
+            Vec3::new(0.0, 0.3, 2.0),
+        ),
+    ];
+    for (label, object, transform, eye) in cases {
+        let material = RefractiveMaterial { internal_bounces: 3, ..glass(1.5, ExitSurface::Auto) };
+        let (mut r, view, _) = render(&wall, object, transform, material, eye);
+        r.step(4); // the torus's exit map is captured a few frames in
+        let view2 = r.read_main_view().unwrap();
+        for v in [&view, &view2] {
+            let black =
+                v.pixels.iter().filter(|p| bevy_prism::optics::luminance(p.truncate()) < 1e-3).count();
+            assert_eq!((v.non_finite_count(), black), (0, 0), "{label}: (non-finite, black) pixels");
+        }
+    }
+}
