@@ -5,13 +5,14 @@
 //! a scene of several probes those draws outnumber the main view's many times over (the seed
 //! scene: 7 probes × 6 faces). What they show are reflections of reflections, seen small,
 //! distorted and one frame late, where the distance search and the internal reflections buy
-//! little: the bench measured the search's cost there at several times its cost in the main
-//! view (README, "Accuracy and speed"). So each entity with a [`RefractiveMaterial`] gets a
-//! hidden child, its *capture twin*: the same mesh with a copy of the material that follows
-//! no internal reflection (its exit surface is kept) and looks up by direction
-//! ([`CubeLookup::Centre`]) if it is glass, with a short search
-//! ([`CAPTURE_MIRROR_SEARCH`]) if it is a mirror. After visibility, capture views draw the twin in place of the original and every
-//! other view draws only the original. Twins cast no shadows and follow their material one
+//! little (on the seed scene the full materials in captures cost 1299 ms per frame, these
+//! copies 844 ms, and no mean score of the sweep moves by more than 0.001; README, "Accuracy
+//! and speed"). So each entity with a [`RefractiveMaterial`] gets a hidden child, its
+//! *capture twin*: the same mesh with a copy of the material that follows no internal
+//! reflection (its exit surface is kept) and looks up by direction ([`CubeLookup::Centre`])
+//! if it is glass, with a short search ([`CAPTURE_MIRROR_SEARCH`]) if it is a mirror. After
+//! visibility, capture views draw the twin in place of the original and every other view
+//! draws only the original. Twins cast no shadows and follow their material one
 //! frame late. [`CaptureShading::Full`] turns this off.
 
 use bevy::camera::visibility::{RenderLayers, VisibleEntities};

@@ -57,9 +57,11 @@ use bevy::render::storage::ShaderBuffer;
 use bevy::render::texture::GpuImage;
 use bevy::shader::{ShaderDefVal, ShaderRef, load_shader_library};
 
+use crate::optics::lookup::DEFAULT_SEARCH_STEPS;
 use crate::optics::{
     self, CubeLookup, DispersionSampling, ExitSurface, FresnelModel, MAX_SPECTRAL_SAMPLES, SurfaceOptics,
 };
+use crate::probe::ProbeSystems;
 
 /// Internal reflections followed by default after the first exit (chosen on the accuracy
 /// chart; see the README).
@@ -89,7 +91,6 @@ fn nearest_sampler_image() -> Image {
     image.sampler = bevy::image::ImageSampler::nearest();
     image
 }
-use crate::probe::ProbeSystems;
 
 mod capture_lod;
 mod exit_map;
@@ -495,10 +496,7 @@ impl RefractiveMaterialKey {
         }
         // The mesh exit searches the object's own distance map, with the default steps when
         // the environment is looked up from the centre.
-        let default_steps = match CubeLookup::default() {
-            CubeLookup::Search { linear_steps, secant_steps } => (linear_steps as u8, secant_steps as u8),
-            CubeLookup::Centre => (8, 4),
-        };
+        let default_steps = (DEFAULT_SEARCH_STEPS.0 as u8, DEFAULT_SEARCH_STEPS.1 as u8);
         if let Some((linear, secant)) = self.search.or((self.exit.0 == 3).then_some(default_steps)) {
             defs.push(ShaderDefVal::UInt("PRISM_LINEAR_STEPS".into(), linear as u32));
             defs.push(ShaderDefVal::UInt("PRISM_SECANT_STEPS".into(), secant as u32));

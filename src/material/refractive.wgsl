@@ -46,6 +46,12 @@ struct RefractiveMaterial {
 // optics::lookup::SEARCH_MIN_THROUGHPUT
 const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
 
+// The share of the pixel's light a path of RGB weight `w` carries (its strongest channel, as
+// `Vec3::max_element` in the CPU twin).
+fn carried(w: vec3<f32>) -> f32 {
+    return max(w.x, max(w.y, w.z));
+}
+
 // The radiance arriving along the ray from world point `origin` in unit direction `dir`
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
 // than SEARCH_MIN_THROUGHPUT of the pixel's light reads the cubemap by direction
@@ -105,7 +111,7 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
         let e = exit_local(o_local, d_local);
         if !e.ok {
             // No exit (a degenerate proxy): the ray goes on as if the object were not there.
-            return out + weight * radiance(o, d, throughput * max(weight.x, max(weight.y, weight.z)));
+            return out + weight * radiance(o, d, throughput * carried(weight));
         }
         let p = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
 #ifdef PRISM_ABSORPTION
@@ -118,8 +124,7 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
         var f = 1.0;
         if dot(t, t) > 0.0 {
             f = optics::fresnel(dot(d, outward), ior, 1.0);
-            let carried = throughput * max(weight.x, max(weight.y, weight.z)) * (1.0 - f);
-            out += weight * (1.0 - f) * radiance(p, t, carried);
+            out += weight * (1.0 - f) * radiance(p, t, throughput * carried(weight) * (1.0 - f));
         }
         weight *= f;
         o = p;
@@ -204,7 +209,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     }
 #endif
 
-    let reflected = radiance(position, reflect(incident, n), max(reflect_weight.x, max(reflect_weight.y, reflect_weight.z)));
+    let reflected = radiance(position, reflect(incident, n), carried(reflect_weight));
     var color = material.tint.rgb * (reflect_weight * reflected + refracted);
 #ifdef PRISM_ABSORPTION
     if inside {

@@ -47,9 +47,9 @@ pub enum ExitSurface {
     },
     /// The mesh itself, through its distance-and-normal cubemap.
     Mesh,
-    /// Chosen by the plugin from the entity's mesh: a sphere if every vertex lies on the
-    /// bounding sphere of its bounding box's centre, a box if every vertex lies on its bounding
-    /// box's faces, else the mesh.
+    /// Chosen by the plugin from the entity's mesh ([`resolve`](Self::resolve)): a sphere if
+    /// every vertex lies on the sphere that touches its bounding cube, a box if every vertex
+    /// is a corner of its bounding box, else the mesh.
     #[default]
     Auto,
 }

@@ -43,10 +43,15 @@ pub enum CubeLookup {
 /// Most linear or secant steps a search may take.
 pub const MAX_SEARCH_STEPS: u32 = 64;
 
+/// Steps `(linear, secant)` of the default search, chosen on the accuracy chart (see the
+/// README); also what an exit map is searched with when the environment is not.
+pub const DEFAULT_SEARCH_STEPS: (u32, u32) = (8, 4);
+
 impl Default for CubeLookup {
-    /// The default search, chosen on the accuracy chart (see the README).
+    /// The default search, [`DEFAULT_SEARCH_STEPS`].
     fn default() -> Self {
-        CubeLookup::Search { linear_steps: 8, secant_steps: 4 }
+        let (linear_steps, secant_steps) = DEFAULT_SEARCH_STEPS;
+        CubeLookup::Search { linear_steps, secant_steps }
     }
 }
 
@@ -142,9 +147,15 @@ pub fn by_throughput(
     }
 }
 
-/// The texel at `p` (relative to the probe centre), or along `dir` where `p` is the centre.
+/// The direction from the probe centre to `p`, or `dir` where `p` is the centre.
+fn towards(p: Vec3, dir: Vec3) -> Vec3 {
+    if p.length_squared() > 1e-12 { p } else { dir }
+}
+
+/// The filtered texel at `p` (relative to the probe centre), or along `dir` where `p` is the
+/// centre.
 fn fetch(cube: &impl CubeTexture, p: Vec3, dir: Vec3) -> Vec4 {
-    cube.sample(if p.length_squared() > 1e-12 { p } else { dir })
+    cube.sample(towards(p, dir))
 }
 
 /// The radiance `cube` shows along the ray from `origin` (relative to the probe centre) in
@@ -174,7 +185,7 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
     let o = origin;
     let f = |t: f32| {
         let p = o + t * dir;
-        let d = cube.nearest(if p.length_squared() > 1e-12 { p } else { dir }).w;
+        let d = cube.nearest(towards(p, dir)).w;
         (p.length() - d, d)
     };
     let scale = o.length().max(1e-3);
