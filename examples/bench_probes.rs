@@ -1,6 +1,9 @@
 //! Probe cost benchmark: frame time with 0, 1 and 7 probes at several face resolutions, all
 //! in one run on one adapter, the cost of one face capture relative to the main view, and the
-//! texture memory per probe.
+//! texture memory per probe. Every face renders every frame (`CaptureBudget::UNLIMITED`): this
+//! measures the cost of a face; `bench_budget` measures budgets. The 7-probe rows are also run
+//! with `CaptureShading::Full` (captures draw the full material of the other mirrors), which
+//! shows why a face costs more with 7 probes than with 1: each face of 7 draws 6 mirrors.
 //!
 //! ```text
 //! cargo run --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256] [--csv out.csv]
@@ -17,6 +20,7 @@ use std::time::Instant;
 
 use bevy::prelude::*;
 use bevy_prism::headless::HeadlessRenderer;
+use bevy_prism::material::CaptureShading;
 use bevy_prism::prelude::*;
 use bevy_prism::probe::ProbeStats;
 use clap::Parser;
@@ -41,14 +45,23 @@ struct Args {
 
 struct Measurement {
     probes: u32,
+    shading: CaptureShading,
     resolution: u32,
     median_ms: f64,
     faces: u32,
     texture_bytes: u64,
 }
 
-fn measure(size: u32, frames: u32, probes: u32, resolution: u32) -> (Measurement, String) {
+fn measure(
+    size: u32,
+    frames: u32,
+    probes: u32,
+    resolution: u32,
+    shading: CaptureShading,
+) -> (Measurement, String) {
     let mut r = HeadlessRenderer::new(size, size);
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().insert_resource(shading);
     scene::spawn(r.world_mut(), resolution, false);
     let (sphere, mirror) = {
         let world = r.world_mut();
@@ -81,6 +94,7 @@ fn measure(size: u32, frames: u32, probes: u32, resolution: u32) -> (Measurement
     (
         Measurement {
             probes,
+            shading,
             resolution,
             median_ms: times[times.len() / 2],
             faces: stats.faces_rendered,
@@ -96,22 +110,23 @@ const VIEW_TEXTURE_BYTES_PER_TEXEL: u64 = 2 * 8 + 4;
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let (base, adapter) = measure(args.size, args.frames, 0, 0);
+    let simple = CaptureShading::Simplified;
+    let (base, adapter) = measure(args.size, args.frames, 0, 0, simple);
     let mut rows = vec![base];
     for &res in &args.resolutions {
-        for probes in [1, 7] {
-            rows.push(measure(args.size, args.frames, probes, res).0);
+        for (probes, shading) in [(1, simple), (7, simple), (7, CaptureShading::Full)] {
+            rows.push(measure(args.size, args.frames, probes, res, shading).0);
         }
     }
     let base_ms = rows[0].median_ms;
     println!("adapter: {adapter}");
     println!("main view {0}x{0}, {1} timed frames per configuration (median)\n", args.size, args.frames);
     println!(
-        "| probes | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |"
+        "| probes | capture shading | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut csv = String::from(
-        "adapter,main_view,probes,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n",
+        "adapter,main_view,probes,capture_shading,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n",
     );
     for m in &rows {
         let ratio = m.median_ms / base_ms;
@@ -121,8 +136,9 @@ fn main() -> ExitCode {
             if m.probes > 0 { 6 * (m.resolution as u64).pow(2) * VIEW_TEXTURE_BYTES_PER_TEXEL } else { 0 };
         let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
         println!(
-            "| {} | {} | {} | {:.1} | {:.2} | {:.3} | {:.2} | {:.2} |",
+            "| {} | {:?} | {} | {} | {:.1} | {:.2} | {:.3} | {:.2} | {:.2} |",
             m.probes,
+            m.shading,
             m.resolution,
             m.faces,
             m.median_ms,
@@ -132,8 +148,17 @@ fn main() -> ExitCode {
             mib(views)
         );
         csv += &format!(
-            "{adapter},{},{},{},{},{:.3},{:.4},{:.5},{},{}\n",
-            args.size, m.probes, m.resolution, m.faces, m.median_ms, ratio, face_cost, per_probe, views
+            "{adapter},{},{},{:?},{},{},{:.3},{:.4},{:.5},{},{}\n",
+            args.size,
+            m.probes,
+            m.shading,
+            m.resolution,
+            m.faces,
+            m.median_ms,
+            ratio,
+            face_cost,
+            per_probe,
+            views
         );
     }
     if let Some(path) = args.csv {

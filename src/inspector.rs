@@ -2,8 +2,8 @@
 //!
 //! [`PrismInspectorPlugin`] adds one window to the primary egui context (the first window
 //! camera, or the camera with `bevy_egui::PrimaryEguiContext`): frame time, probe count, faces
-//! rendered this frame and probe texture memory; every probe's resolution, update mode and
-//! planes; every [`RefractiveMaterial`] in use with its index of refraction, Abbe number,
+//! rendered this frame (and due, deferred by the budget, unseen), the [`CaptureBudget`] and
+//! probe texture memory; every probe's resolution, update mode, staleness and planes; every [`RefractiveMaterial`] in use with its index of refraction, Abbe number,
 //! dispersion sampling, Fresnel model, reflectance, tint and base colour. Values are written
 //! back only when they change, so an idle inspector costs no material or probe rebuilds.
 //!
@@ -22,7 +22,7 @@ use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 
 use crate::RefractiveMaterial;
 use crate::optics::{DispersionSampling, FresnelModel};
-use crate::probe::{ProbeStats, ProbeUpdate, ReflectionProbe};
+use crate::probe::{CaptureBudget, ProbeSchedule, ProbeStats, ProbeUpdate, ReflectionProbe};
 
 /// Adds the inspector window (and egui and frame-time diagnostics if missing).
 pub struct PrismInspectorPlugin;
@@ -43,27 +43,31 @@ const RESOLUTIONS: [u32; 7] = [16, 32, 64, 128, 256, 512, 1024];
 
 fn inspector_window(
     mut contexts: EguiContexts,
-    mut probes: Query<(Entity, Option<&Name>, &mut ReflectionProbe)>,
+    mut probes: Query<ProbeRow>,
     objects: Query<(Entity, Option<&Name>, &MeshMaterial3d<RefractiveMaterial>)>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
     stats: Res<ProbeStats>,
+    mut budget: ResMut<CaptureBudget>,
     diagnostics: Res<DiagnosticsStore>,
 ) {
     // No primary context (no window yet, or a headless app): nothing to draw.
     let Ok(ctx) = contexts.ctx_mut() else { return };
     egui::Window::new("bevy_prism").default_width(320.0).show(ctx, |ui| {
         egui::ScrollArea::vertical().max_height(640.0).show(ui, |ui| {
-            inspector_contents(ui, &mut probes, &objects, &mut materials, &stats, &diagnostics)
+            inspector_contents(ui, &mut probes, &objects, &mut materials, &stats, &mut budget, &diagnostics)
         });
     });
 }
 
+type ProbeRow = (Entity, Option<&'static Name>, &'static mut ReflectionProbe, &'static ProbeSchedule);
+
 fn inspector_contents(
     ui: &mut egui::Ui,
-    probes: &mut Query<(Entity, Option<&Name>, &mut ReflectionProbe)>,
+    probes: &mut Query<ProbeRow>,
     objects: &Query<(Entity, Option<&Name>, &MeshMaterial3d<RefractiveMaterial>)>,
     materials: &mut Assets<RefractiveMaterial>,
     stats: &ProbeStats,
+    budget: &mut ResMut<CaptureBudget>,
     diagnostics: &DiagnosticsStore,
 ) {
     let frame_ms =
@@ -75,11 +79,22 @@ fn inspector_contents(
         stats.faces_rendered,
         stats.texture_bytes as f64 / (1024.0 * 1024.0)
     ));
+    ui.label(format!(
+        "{} faces due · {} deferred by the budget · {} unseen",
+        stats.faces_due,
+        stats.faces_due.saturating_sub(stats.faces_rendered),
+        stats.faces_unseen
+    ));
+    budget_controls(ui, budget);
     egui::CollapsingHeader::new("Probes").default_open(true).show(ui, |ui| {
-        for (entity, name, mut probe) in probes.iter_mut() {
+        for (entity, name, mut probe, schedule) in probes.iter_mut() {
             let mut edit = probe.clone();
             ui.separator();
             ui.label(name.map_or_else(|| entity.to_string(), |n| n.to_string()));
+            let rendering = schedule.rendering.iter().filter(|r| **r).count();
+            let stale =
+                schedule.staleness().map_or("never captured".to_string(), |s| format!("{s} frames stale"));
+            ui.label(format!("{rendering}/6 faces this frame · {stale}"));
             probe_controls(ui, entity, &mut edit);
             if edit != *probe {
                 *probe = edit;
@@ -115,10 +130,19 @@ fn probe_controls(ui: &mut egui::Ui, entity: Entity, probe: &mut ReflectionProbe
                     ui.selectable_value(&mut probe.resolution, r, format!("{r}²"));
                 }
             });
-        let mut live = probe.update == ProbeUpdate::EveryFrame;
-        if ui.checkbox(&mut live, "live").changed() {
-            probe.update = if live { ProbeUpdate::EveryFrame } else { ProbeUpdate::Paused };
-        }
+        egui::ComboBox::from_id_salt(("update", entity))
+            .selected_text(format!("{:?}", probe.update))
+            .show_ui(ui, |ui| {
+                for mode in [
+                    ProbeUpdate::EveryFrame,
+                    ProbeUpdate::Interval(4),
+                    ProbeUpdate::OnChange,
+                    ProbeUpdate::Once,
+                    ProbeUpdate::Paused,
+                ] {
+                    ui.selectable_value(&mut probe.update, mode, format!("{mode:?}"));
+                }
+            });
     });
     ui.horizontal(|ui| {
         ui.label("near");
@@ -126,6 +150,22 @@ fn probe_controls(ui: &mut egui::Ui, entity: Entity, probe: &mut ReflectionProbe
         ui.label("far");
         ui.add(egui::DragValue::new(&mut probe.far).speed(1.0).range(1.0..=10_000.0));
     });
+}
+
+fn budget_controls(ui: &mut egui::Ui, budget: &mut ResMut<CaptureBudget>) {
+    let mut edit = **budget;
+    ui.horizontal(|ui| {
+        let mut limited = edit.faces_per_frame != u32::MAX;
+        if ui.checkbox(&mut limited, "face budget").changed() {
+            edit = if limited { CaptureBudget::default() } else { CaptureBudget::UNLIMITED };
+        }
+        if limited {
+            ui.add(egui::DragValue::new(&mut edit.faces_per_frame).range(1..=384).suffix(" faces/frame"));
+        }
+    });
+    if edit != **budget {
+        **budget = edit;
+    }
 }
 
 fn material_controls(ui: &mut egui::Ui, id: AssetId<RefractiveMaterial>, m: &mut RefractiveMaterial) {

@@ -3,7 +3,9 @@
 //! Real-time dynamic reflections and refractions for [Bevy](https://bevyengine.org) 0.19.
 //!
 //! A [`ReflectionProbe`] renders the scene from its entity into an HDR cubemap (six 90° views)
-//! every frame, with the distance to what each texel sees in its alpha; a
+//! every frame, or every n-th, or when what it sees changes, within a global
+//! [`CaptureBudget`] of faces per frame that skips faces nothing samples, with the distance to
+//! what each texel sees in its alpha; a
 //! [`RefractiveMaterial`] searches that cubemap along each reflected and refracted ray (so
 //! nearby objects appear where they are), follows refracted light through the object to its
 //! exit surface and internal reflections, with exact or Schlick Fresnel weighting, chromatic
@@ -43,7 +45,9 @@
 //! 1. [`probe`]: a [`ReflectionProbe`] component gets six capture cameras (one per cube face,
 //!    oriented by the [`cubemap`] conventions) that follow the entity's position, and six HDR
 //!    face images they render into. The probe's own entity and its descendants are removed
-//!    from its own captures. In the render world, after every capture view of the frame has
+//!    from its own captures. Which faces render each frame is decided by their update mode,
+//!    by how much of what the cameras see samples them, and by the budget. In the render
+//!    world, after every capture view of the frame has
 //!    rendered and before any other camera renders, each face's distances are written into its
 //!    alpha and the face images are copied into the probe's cubemap ([`ProbeCubemap`]).
 //! 2. [`material`]: a [`RefractiveMaterial`] on the probe entity (or on its descendants, or on
@@ -80,14 +84,18 @@ use bevy::prelude::*;
 
 pub use material::{RefractiveMaterial, UseProbe};
 pub use optics::{DispersionSampling, FresnelModel};
-pub use probe::{ProbeBackground, ProbeCubemap, ProbeSystems, ProbeUpdate, ReflectionProbe};
+pub use probe::{
+    CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
+};
 
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
 pub mod prelude {
     pub use crate::PrismPlugin;
     pub use crate::material::{RefractiveMaterial, UseProbe};
     pub use crate::optics::{DispersionSampling, FresnelModel};
-    pub use crate::probe::{ProbeBackground, ProbeCubemap, ProbeSystems, ProbeUpdate, ReflectionProbe};
+    pub use crate::probe::{
+        CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
+    };
     pub use crate::skybox::EquirectSkybox;
 }
 

@@ -186,8 +186,10 @@ fn keys(
     if keys.just_pressed(KeyCode::KeyP) {
         for mut p in &mut probes {
             p.update = match p.update {
-                ProbeUpdate::EveryFrame => ProbeUpdate::Paused,
+                // Exit maps' probes capture once; they are not the scene's.
+                ProbeUpdate::Once => continue,
                 ProbeUpdate::Paused => ProbeUpdate::EveryFrame,
+                _ => ProbeUpdate::Paused,
             };
         }
     }

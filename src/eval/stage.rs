@@ -20,7 +20,7 @@ use bevy::prelude::*;
 use super::method::{Dispersion, Method, Technique};
 use super::scene::{Environment, MaterialDesc, Object, SceneFile, Shape, checker_tiles};
 use crate::headless::{HeadlessRenderer, LinearImage};
-use crate::probe::{ProbeStats, ProbeUpdate};
+use crate::probe::{CaptureBudget, ProbeStats, ProbeUpdate};
 use crate::skybox::{environment_light, equirect_to_cubemap};
 use crate::{ReflectionProbe, RefractiveMaterial};
 
@@ -89,6 +89,9 @@ pub fn stage(scene: &SceneFile, method: &Method, assets: &Path) -> Result<Staged
     // The environment (sky or env light) is the only light, as in the path tracer.
     r.world_mut().insert_resource(GlobalAmbientLight::NONE);
     r.world_mut().insert_resource(method.capture_shading);
+    // Every due face every frame, as the seed's method: the chart compares materials and
+    // lookups on converged images; budgets are measured by `examples/bench_budget`.
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     let camera = spawn_camera(&mut r, scene);
     apply_environment(r.world_mut(), camera, &scene.environment, method, assets)?;
     let mut probes = Vec::new();

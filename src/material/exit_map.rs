@@ -6,8 +6,8 @@
 //! [`ReflectionProbe`] at the centre of its bounding box that sees only that layer (both
 //! faces: from inside, the object's surface is its back). The probe's cubemap is then the
 //! object's distance map (alpha) and normal map (rgb) in its local space, valid however the
-//! object later moves, turns or scales. It captures a few frames, then pauses: an exit map
-//! costs nothing per frame. When no entity uses the mesh any more, both are despawned.
+//! object later moves, turns or scales. It captures a few frames ([`ProbeUpdate::Once`]), then
+//! freezes: an exit map costs nothing per frame. When no entity uses the mesh any more, both are despawned.
 //!
 //! The map is exact for shapes every surface point of which its centre sees (star-shaped,
 //! as most convex-ish models are). A concavity hidden from the centre, or a part thinner than
@@ -25,16 +25,17 @@ use bevy::prelude::*;
 use bevy::render::render_resource::{AsBindGroup, RenderPipelineDescriptor, SpecializedMeshPipelineError};
 use bevy::shader::ShaderRef;
 
-use crate::probe::{ProbeBackground, ProbeCubemap, ProbeUpdate, ReflectionProbe};
+use crate::probe::{ProbeBackground, ProbeCubemap, ProbeSchedule, ProbeUpdate, ReflectionProbe};
 
 /// Face size of exit maps.
 pub const EXIT_MAP_RESOLUTION: u32 = 128;
 
+/// Captures of every face before an exit map is used (pipelines that compile late leave the
+/// first ones empty).
+const CAPTURES: u32 = 3;
+
 /// The first render layer of exit maps (one layer per mesh from here up).
 pub const EXIT_MAP_FIRST_LAYER: usize = 48;
-
-/// Frames an exit map's probe captures before it pauses.
-const CAPTURE_FRAMES: u32 = 3;
 
 /// Outputs the outward normal: the exit map's colour.
 #[derive(Asset, AsBindGroup, TypePath, Clone, Default)]
@@ -70,8 +71,9 @@ struct ExitMap {
     object: Entity,
     /// Centre of the mesh's bounding box (local space).
     centre: Vec3,
-    /// Frames captured so far.
-    frames: u32,
+    /// Whether its probe has captured every face [`CAPTURES`] times (it is a
+    /// [`ProbeUpdate::Once`] probe, frozen after that with the default budget).
+    ready: bool,
 }
 
 /// The exit maps, by mesh.
@@ -94,7 +96,7 @@ impl ExitMaps {
         self.wanted.insert(mesh.id(), mesh.clone());
         let map = self.maps.get(&mesh.id())?;
         let cubemap = cubemaps.get(map.probe).ok()?;
-        (map.frames >= CAPTURE_FRAMES).then(|| (cubemap.image.clone(), map.centre))
+        map.ready.then(|| (cubemap.image.clone(), map.centre))
     }
 }
 
@@ -103,14 +105,13 @@ pub(super) fn plugin(app: &mut App) {
     app.add_plugins(MaterialPlugin::<ExitNormalMaterial>::default()).init_resource::<ExitMaps>();
 }
 
-/// Spawns the exit maps asked for last frame, pauses the captured ones, removes unused ones.
+/// Spawns the exit maps asked for last frame, marks the captured ones, removes unused ones.
 pub(super) fn update_exit_maps(
     mut commands: Commands,
     mut maps: ResMut<ExitMaps>,
     meshes: Res<Assets<Mesh>>,
     mut normal_materials: ResMut<Assets<ExitNormalMaterial>>,
-    mut probes: Query<&mut ReflectionProbe>,
-    cubemaps: Query<&ProbeCubemap>,
+    schedules: Query<&ProbeSchedule>,
     mut material: Local<Option<Handle<ExitNormalMaterial>>>,
 ) {
     let maps = &mut *maps;
@@ -123,15 +124,10 @@ pub(super) fn update_exit_maps(
         }
         keep
     });
-    for (mesh, map) in &mut maps.maps {
-        if cubemaps.contains(map.probe) && map.frames < CAPTURE_FRAMES {
-            map.frames += 1;
-            if map.frames == CAPTURE_FRAMES
-                && let Ok(mut probe) = probes.get_mut(map.probe)
-            {
-                probe.update = ProbeUpdate::Paused;
-                debug!("exit map of mesh {mesh} captured");
-            }
+    for (mesh, map) in maps.maps.iter_mut().filter(|(_, m)| !m.ready) {
+        if schedules.get(map.probe).is_ok_and(|s| s.ready || s.captures.iter().all(|&c| c >= CAPTURES)) {
+            map.ready = true;
+            debug!("exit map of mesh {mesh} captured");
         }
     }
     let material = material.get_or_insert_with(|| normal_materials.add(ExitNormalMaterial {})).clone();
@@ -166,12 +162,14 @@ pub(super) fn update_exit_maps(
                     far: 4.0 * radius,
                     background: ProbeBackground::Color(Color::BLACK),
                     capture_layers: Some(layer.clone()),
+                    // Captured once (the object is still, alone on its layer), then frozen.
+                    update: ProbeUpdate::Once,
                     ..default()
                 },
                 Transform::from_translation(centre),
                 layer,
             ))
             .id();
-        maps.maps.insert(id, ExitMap { probe, object, centre, frames: 0 });
+        maps.maps.insert(id, ExitMap { probe, object, centre, ready: false });
     }
 }

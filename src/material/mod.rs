@@ -565,6 +565,7 @@ impl Plugin for RefractiveMaterialPlugin {
                 (
                     (
                         report_bad_materials,
+                        recapture_on_material_edits,
                         (
                             probes::update_probe_table,
                             exit_map::update_exit_maps,
@@ -576,6 +577,7 @@ impl Plugin for RefractiveMaterialPlugin {
                         .after(ProbeSystems::Update)
                         .before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
                     capture_lod::swap_twins_into_captures.after(ProbeSystems::ExcludeSelf),
+                    probes::tag_samplers.after(ProbeSystems::Capture).before(ProbeSystems::Update),
                 ),
             );
     }
@@ -592,6 +594,20 @@ fn mesh_positions(mesh: &Mesh) -> Option<Vec<Vec3>> {
     match mesh.attribute(Mesh::ATTRIBUTE_POSITION)? {
         bevy::mesh::VertexAttributeValues::Float32x3(p) => Some(p.iter().map(|p| Vec3::from(*p)).collect()),
         _ => None,
+    }
+}
+
+/// Edited materials look different in captures: `OnChange` probes re-capture.
+fn recapture_on_material_edits(
+    mut events: MessageReader<AssetEvent<RefractiveMaterial>>,
+    copies: Res<capture_lod::TwinMaterials>,
+    mut recapture: MessageWriter<crate::probe::RecaptureProbes>,
+) {
+    let edited = events.read().fold(false, |any, e| {
+        any | matches!(e, AssetEvent::Added { id } | AssetEvent::Modified { id } if !copies.is_copy(*id))
+    });
+    if edited {
+        recapture.write(crate::probe::RecaptureProbes);
     }
 }
 

@@ -17,7 +17,7 @@ use bevy::render::storage::ShaderBuffer;
 
 use super::{RefractiveMaterial, UseProbe};
 use crate::optics::ExitSurface;
-use crate::probe::{ProbeCubemap, ProbeSky};
+use crate::probe::{ProbeCubemap, ProbeSampler, ProbeSky, ReflectionProbe};
 
 /// The probe table every [`RefractiveMaterial`] binds (its `probe_table` field).
 pub const PROBE_TABLE: Handle<ShaderBuffer> = uuid_handle!("0d4c2a57-7b3e-4f21-9a61-3c8e9f1b2d40");
@@ -166,6 +166,50 @@ impl Binding {
 #[derive(Resource, Default)]
 pub(super) struct ResolvedExits(HashMap<AssetId<Mesh>, ExitSurface>);
 
+/// The probe an entity's material samples: the one [`UseProbe`] names, or the entity's own or
+/// its nearest ancestor's.
+fn probe_of(
+    entity: Entity,
+    use_probe: Option<&UseProbe>,
+    parents: &Query<&ChildOf>,
+    is_probe: impl Fn(Entity) -> bool,
+) -> Option<Entity> {
+    match use_probe {
+        Some(UseProbe(p)) => Some(*p),
+        None => core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| is_probe(*e)),
+    }
+}
+
+/// Tags every entity drawn with a [`RefractiveMaterial`] as sampling its probe
+/// ([`ProbeSampler`]), before the probes' scheduler decides which faces are needed.
+pub(super) fn tag_samplers(
+    mut commands: Commands,
+    objects: Query<
+        (Entity, &MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&ProbeSampler>),
+        Without<super::capture_lod::CaptureTwin>,
+    >,
+    probes: Query<(), With<ReflectionProbe>>,
+    parents: Query<&ChildOf>,
+    materials: Res<Assets<RefractiveMaterial>>,
+) {
+    for (entity, handle, use_probe, sampler) in &objects {
+        let Some(material) = materials.get(&handle.0) else { continue };
+        let new = probe_of(entity, use_probe, &parents, |e| probes.contains(e))
+            .filter(|p| probes.contains(*p))
+            .map(|probe| ProbeSampler {
+                probe,
+                ior: (material.reflectance < 1.0).then_some(material.ior),
+                parallax: matches!(material.lookup, crate::optics::CubeLookup::Search { .. }),
+            });
+        if sampler != new.as_ref() {
+            match new {
+                Some(s) => commands.entity(entity).insert(s),
+                None => commands.entity(entity).remove::<ProbeSampler>(),
+            };
+        }
+    }
+}
+
 /// Points each material at its entity's probe (cubemap, sky, table slot) and exit model. A
 /// material shared by entities that need different bindings is copied for each further one
 /// (logged once per copy): a material binds one cubemap and one exit surface.
@@ -194,12 +238,7 @@ pub(super) fn bind_materials(
     let mut bound: HashMap<AssetId<RefractiveMaterial>, Binding> = HashMap::default();
     for (entity, mut handle, use_probe, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
-        let probe = match use_probe {
-            Some(UseProbe(p)) => Some(*p),
-            None => {
-                core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| probes.contains(*e))
-            }
-        };
+        let probe = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
         let probe = probe.and_then(|p| {
             probes
                 .get(p)

@@ -52,11 +52,20 @@ fn carried(w: vec3<f32>) -> f32 {
     return max(w.x, max(w.y, w.z));
 }
 
+// What `radiance_unchecked` returns, with non-finite channels (a NaN or infinity that got into
+// a cubemap) read as black: one bad texel then never spreads from probe to probe, and is gone
+// when its face next renders. (The CPU twin's environments are finite by construction.)
+fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
+    let c = radiance_unchecked(origin, dir, throughput);
+    // Ordered comparisons: false for NaN.
+    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
+}
+
 // The radiance arriving along the ray from world point `origin` in unit direction `dir`
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
 // than SEARCH_MIN_THROUGHPUT of the pixel's light reads the cubemap by direction
 // (optics::lookup::by_throughput).
-fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
+fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
 #ifdef PRISM_SEARCH
     if throughput < SEARCH_MIN_THROUGHPUT {

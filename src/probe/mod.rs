@@ -9,8 +9,9 @@
 //! Data flows through the submodules in this order, each depending only on the types here:
 //! - `capture` (main world): the capture cameras and face images of each probe, their life
 //!   cycle, validation of the probe's settings, and self-exclusion;
-//! - `update` (main world): which faces render this frame ([`ProbeUpdate`], [`ProbeStats`]);
-//!   the home of a per-frame face budget;
+//! - `update` (main world): which faces render this frame: each probe's [`ProbeUpdate`]
+//!   mode, what the cameras sample of it ([`ProbeSampler`]), what changed, and the global
+//!   [`CaptureBudget`] ([`ProbeSchedule`], [`ProbeStats`], [`ProbeReady`]);
 //! - `render` (render world): the distance pass that stores each texel's distance in its alpha
 //!   channel, and the copy of the freshly rendered faces into the sampled [`ProbeCubemap`],
 //!   placed after all captures and before every other camera, which makes multi-bounce
@@ -38,13 +39,17 @@ use bevy::render::extract_component::ExtractComponent;
 use bevy::render::render_resource::ShaderType;
 use bevy::transform::TransformSystems;
 
-pub use update::{ProbeStats, ProbeUpdate};
+pub use update::{
+    BOUNCE_SHARE, CaptureBudget, DEMAND_GAIN, EDGE_MARGIN, ProbeReady, ProbeSampler, ProbeSchedule,
+    ProbeStats, ProbeUpdate, RecaptureProbes,
+};
 
 /// Camera order of every capture view: far below any user camera, so that captures render
 /// first and every other camera sees this frame's cubemaps.
 pub const CAPTURE_ORDER: isize = -1_000_000;
 
-/// Renders the scene around this entity into a cubemap, every frame by default.
+/// Renders the scene around this entity into a cubemap, every frame by default, within the
+/// global [`CaptureBudget`] (faces nothing samples are skipped; see [`ProbeUpdate`]).
 ///
 /// The cubemap ([`ProbeCubemap`], added by the plugin) is what a
 /// [`RefractiveMaterial`](crate::RefractiveMaterial) on this entity, on its descendants or on
@@ -68,7 +73,7 @@ pub const CAPTURE_ORDER: isize = -1_000_000;
 /// captures (keeping its last cubemap) until the transform is finite again.
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default, Debug, Clone)]
-#[require(Transform, Visibility)]
+#[require(Transform, Visibility, ProbeSchedule)]
 pub struct ReflectionProbe {
     /// Width and height of each cube face, in texels. A power of two; default 128 (what GTA V
     /// used for its car reflections).
@@ -80,7 +85,7 @@ pub struct ReflectionProbe {
     pub far: f32,
     /// What the captures show where no geometry is.
     pub background: ProbeBackground,
-    /// When the probe re-renders.
+    /// When the probe re-renders (within the global [`CaptureBudget`]).
     pub update: ProbeUpdate,
     /// Render layers the capture views see; `None` uses the probe entity's own layers.
     pub capture_layers: Option<RenderLayers>,

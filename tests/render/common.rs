@@ -180,11 +180,13 @@ pub fn compare_within(
     (compared, bad)
 }
 
-/// Sets `update` on every probe.
+/// Sets `update` on every probe but the `Once` ones (the plugin's exit-map probes).
 pub fn set_probe_updates(r: &mut HeadlessRenderer, update: ProbeUpdate) {
     let mut q = r.world_mut().query::<&mut ReflectionProbe>();
     for mut p in q.iter_mut(r.world_mut()) {
-        p.update = update;
+        if p.update != ProbeUpdate::Once {
+            p.update = update;
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 //!
 //! Run with one test thread: every test builds its own small app on the one adapter.
 
+mod budget;
 mod common;
 #[cfg(feature = "eval")]
 mod evaluation;

@@ -25,7 +25,7 @@ use bevy_prism::probe::ProbeFaceCamera;
 use crate::common::*;
 
 /// Largest resident-memory growth accepted, in bytes per frame or cycle.
-const MAX_GROWTH: f64 = 16e3;
+pub const MAX_GROWTH: f64 = 16e3;
 
 /// Materials and images prepared for the GPU (added or re-prepared), counted in the render
 /// world as they are extracted.
@@ -57,7 +57,7 @@ impl Preparations {
 }
 
 /// Least-squares slope of `samples` per step.
-fn slope(samples: &[u64]) -> f64 {
+pub fn slope(samples: &[u64]) -> f64 {
     let n = samples.len() as f64;
     let mx = (n - 1.0) / 2.0;
     let my = samples.iter().map(|&s| s as f64).sum::<f64>() / n;
@@ -68,8 +68,32 @@ fn slope(samples: &[u64]) -> f64 {
     num / den
 }
 
+/// One churn cycle (three frames): a mirror sphere with a 4² probe appears, its probe's
+/// resolution changes to 8² or 16², and it is despawned.
+pub fn churn_cycle(
+    r: &mut HeadlessRenderer,
+    sphere: &Mesh3d,
+    mirror: &MeshMaterial3d<RefractiveMaterial>,
+    i: u32,
+) {
+    let e = r
+        .world_mut()
+        .spawn((
+            sphere.clone(),
+            mirror.clone(),
+            ReflectionProbe { resolution: 4, ..default() },
+            Transform::from_xyz(0.0, 0.0, (i % 3) as f32 * 0.1),
+        ))
+        .id();
+    r.step(1);
+    r.world_mut().get_mut::<ReflectionProbe>(e).unwrap().resolution = 8 << (i % 2);
+    r.step(1);
+    r.world_mut().despawn(e);
+    r.step(1);
+}
+
 /// Counts a user would watch: capture cameras, image and material assets, GPU images.
-fn counts(r: &mut HeadlessRenderer) -> [usize; 4] {
+pub fn counts(r: &mut HeadlessRenderer) -> [usize; 4] {
     let views = r.world_mut().query::<&ProbeFaceCamera>().iter(r.world()).count();
     let images = r.world().resource::<Assets<Image>>().len();
     let materials = r.world().resource::<Assets<RefractiveMaterial>>().len();
@@ -146,22 +170,7 @@ fn probe_object_churn_returns_to_baseline() {
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     let sphere = mesh(&mut r, sphere(0.5));
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
-    let cycle = |r: &mut HeadlessRenderer, i: u32| {
-        let e = r
-            .world_mut()
-            .spawn((
-                sphere.clone(),
-                mirror.clone(),
-                ReflectionProbe { resolution: 4, ..default() },
-                Transform::from_xyz(0.0, 0.0, (i % 3) as f32 * 0.1),
-            ))
-            .id();
-        r.step(1);
-        r.world_mut().get_mut::<ReflectionProbe>(e).unwrap().resolution = 8 << (i % 2);
-        r.step(1);
-        r.world_mut().despawn(e);
-        r.step(1);
-    };
+    let cycle = |r: &mut HeadlessRenderer, i: u32| churn_cycle(r, &sphere, &mirror, i);
     r.settle(20);
     for i in 0..10 {
         cycle(&mut r, i);

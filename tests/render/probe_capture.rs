@@ -190,7 +190,7 @@ fn moved_probe_captures_from_new_position() {
 /// Spawns two facing square mirrors, 2 apart and 4 wide, each with a probe at its centre, in
 /// the given order; returns the renderer and the two probe entities. From either probe the other
 /// mirror fills the whole face looking at it, so every bounce stays on the mirrors.
-fn facing_mirrors(swap: bool) -> (bevy_prism::headless::HeadlessRenderer, [Entity; 2]) {
+pub fn facing_mirrors(swap: bool) -> (bevy_prism::headless::HeadlessRenderer, [Entity; 2]) {
     let mut r = renderer();
     let mut ids = [Entity::PLACEHOLDER; 2];
     let order: [usize; 2] = if swap { [1, 0] } else { [0, 1] };

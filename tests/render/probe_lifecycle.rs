@@ -23,6 +23,8 @@ fn gpu_images(r: &HeadlessRenderer) -> usize {
 #[test]
 fn despawned_probes_free_views_and_images() {
     let mut r = renderer();
+    // 20 probes render all their faces each frame.
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, Vec3::X);
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     r.settle(10);

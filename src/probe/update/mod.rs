@@ -1,0 +1,408 @@
+//! Which capture faces render this frame: update modes, a global budget, priorities.
+//!
+//! Every frame [`update_faces`] turns each capture camera on or off, so the cost of probes
+//! follows what changed and what is seen, not how many probes exist:
+//! - each probe's [`ProbeUpdate`] says when its faces are *due* (every frame, every n-th
+//!   frame, after a change, until converged once, never);
+//! - a face only counts if something samples it (`demand`: the screen area of the objects
+//!   that sample the probe, per face by the directions their pixels look up, through the
+//!   cameras and through other probes' captures); a face no view samples is not rendered;
+//! - the [`CaptureBudget`] caps faces and texels per frame; the due faces with the highest
+//!   priority (lateness times demand, `schedule`) render, and no face starves.
+//!
+//! The render-world copy moves only the faces whose cameras rendered, so whatever the budget
+//! picks, captures read the cubemaps of frame *t − 1* and main views those of frame *t*.
+//!
+//! The cost of a face is a camera view (Bevy 0.19 has no multiview): its culling, its draws
+//! and, with a shadowed directional light, that light's cascades once more. A camera that is
+//! turned off drops its render bins and its specialized pipelines, so turning it back on
+//! re-specializes the meshes it sees; `examples/bench_budget` measures the spike this gives
+//! (its p99 column).
+
+mod changes;
+mod demand;
+mod schedule;
+
+use bevy::camera::primitives::Aabb;
+use bevy::camera::visibility::RenderLayers;
+use bevy::platform::collections::{HashMap, HashSet};
+use bevy::prelude::*;
+
+use super::{ProbeCapture, ProbeFaceCamera, ProbeSystems, ReflectionProbe};
+pub use changes::RecaptureProbes;
+pub use demand::{BOUNCE_SHARE, EDGE_MARGIN, ProbeSampler};
+pub use schedule::DEMAND_GAIN;
+
+/// When a probe re-renders its faces. Under a [`CaptureBudget`], a face that is due may wait
+/// (see [`CaptureBudget`] for how long at most); a face nothing samples never renders.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[reflect(Default, Debug, Clone, PartialEq)]
+pub enum ProbeUpdate {
+    /// Every face is due every frame.
+    #[default]
+    EveryFrame,
+    /// Every face is due every `n`-th frame (`n` ≥ 1), staggered across probes.
+    Interval(u32),
+    /// Faces are due when something the probe can see changed (see `changes`: transforms,
+    /// meshes, visibility within its far plane and layers, lights, its sky, assets, the probes
+    /// it sees), then for [`CaptureBudget::bounces`] frames while reflections settle. A static
+    /// scene renders no face once it has converged.
+    OnChange,
+    /// Every face renders [`CaptureBudget::bounces`] times, then the cubemap freezes and a
+    /// [`ProbeReady`] message is sent (for baking, or for static scenery).
+    Once,
+    /// No faces: the cubemap keeps what it last captured (black if it never captured).
+    Paused,
+}
+
+/// The most probe faces and texels rendered in one frame, over all probes (a resource).
+///
+/// Faces that are due compete by priority: how late they are (frames since they last
+/// rendered, over their period) times `1 + K · demand` ([`DEMAND_GAIN`] `K = 3`; demand
+/// relative to the frame's most demanded face). With `n` faces due every frame and a budget
+/// of `B` faces, every face renders at least every `⌈(1 + K) · n / B⌉ + 1` frames, and
+/// every `⌈n / B⌉` frames when demands are equal. Faces that never rendered go first.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_prism::probe::CaptureBudget;
+/// // At most 12 faces of at most 128² texels each per frame.
+/// App::new().insert_resource(CaptureBudget {
+///     faces_per_frame: 12,
+///     texels_per_frame: 12 * 128 * 128,
+///     ..default()
+/// });
+/// ```
+///
+/// A budget of 0 faces or 0 texels is replaced by 1 face or by no texel limit, with a
+/// warning; `bounces` 0 by 1.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Reflect)]
+#[reflect(Resource, Default, Debug, Clone)]
+pub struct CaptureBudget {
+    /// Faces rendered per frame at most (default 24: four probes every frame).
+    pub faces_per_frame: u32,
+    /// Texels (face resolution squared, summed) rendered per frame at most (default
+    /// 6 · 512²: one 512² probe every frame).
+    pub texels_per_frame: u64,
+    /// Frames a change keeps [`ProbeUpdate::OnChange`] probes that see other probes capturing
+    /// (one level of reflections of reflections builds per frame), and the captures per face
+    /// of [`ProbeUpdate::Once`] (default 3).
+    pub bounces: u32,
+}
+
+impl CaptureBudget {
+    /// No limit: every due face renders.
+    pub const UNLIMITED: Self = Self { faces_per_frame: u32::MAX, texels_per_frame: u64::MAX, bounces: 3 };
+}
+
+impl Default for CaptureBudget {
+    fn default() -> Self {
+        Self { faces_per_frame: 24, texels_per_frame: 6 * 512 * 512, bounces: 3 }
+    }
+}
+
+/// Sent when a [`ProbeUpdate::Once`] probe has converged and frozen.
+#[derive(Message, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ProbeReady {
+    /// The probe entity.
+    pub probe: Entity,
+}
+
+/// A probe's scheduling state, per face in [layer order](crate::cubemap) (added with
+/// [`ReflectionProbe`], kept by the plugin; read it for stats panels and tests).
+#[derive(Component, Clone, Debug, Default, PartialEq, Reflect)]
+#[reflect(Component, Debug, Clone, Default)]
+pub struct ProbeSchedule {
+    /// Frames since each face last rendered (0: this frame); `None` if it never did.
+    pub age: [Option<u32>; 6],
+    /// How much of what the cameras see samples each face (a fraction of a view's pixels,
+    /// summed over views); `None` when no [`ProbeSampler`] names the probe (every face is
+    /// taken as needed).
+    pub demand: Option<[f32; 6]>,
+    /// Whether each face renders this frame.
+    pub rendering: [bool; 6],
+    /// Captures still owed after a change ([`ProbeUpdate::OnChange`]).
+    pub pending: [u32; 6],
+    /// Captures per face since the cubemap was created.
+    pub captures: [u32; 6],
+    /// A [`ProbeUpdate::Once`] probe that has converged.
+    pub ready: bool,
+    /// The capture cameras this state belongs to (a rebuilt probe starts over).
+    #[reflect(ignore)]
+    cameras: Option<[Entity; 6]>,
+}
+
+impl ProbeSchedule {
+    /// Whether face `face` is sampled by anything (or nothing is known about who samples it).
+    pub fn needed(&self, face: usize) -> bool {
+        self.demand.is_none_or(|d| d[face] > 0.0)
+    }
+
+    /// The largest age among the faces that are needed (`None` if one never rendered).
+    pub fn staleness(&self) -> Option<u32> {
+        (0..6).filter(|&f| self.needed(f)).try_fold(0, |worst, f| self.age[f].map(|a| worst.max(a)))
+    }
+}
+
+/// Figures of the current frame, for stats panels and benchmarks.
+#[derive(Resource, Default, Debug, Clone, Reflect)]
+#[reflect(Resource, Default, Debug, Clone)]
+pub struct ProbeStats {
+    /// Probes with live capture views.
+    pub probes: u32,
+    /// Capture faces rendering this frame.
+    pub faces_rendered: u32,
+    /// Texels of the faces rendering this frame.
+    pub texels_rendered: u64,
+    /// Faces that were due this frame (rendered or deferred by the budget).
+    pub faces_due: u32,
+    /// Faces that nothing samples, so not rendered whatever their mode.
+    pub faces_unseen: u32,
+    /// GPU memory of the probes' face images and cubemaps, in bytes (the capture views'
+    /// depth and intermediate colour textures come on top; see the benchmark).
+    pub texture_bytes: u64,
+}
+
+pub(super) fn plugin(app: &mut App) {
+    app.init_resource::<ProbeStats>()
+        .init_resource::<CaptureBudget>()
+        .register_type::<ProbeStats>()
+        .register_type::<CaptureBudget>()
+        .register_type::<ProbeSchedule>()
+        .register_type::<ProbeSampler>()
+        .add_message::<ProbeReady>()
+        .add_message::<RecaptureProbes>()
+        .add_systems(PostUpdate, update_faces.in_set(ProbeSystems::Update));
+}
+
+/// The budget with bad values replaced (warned about once per change).
+fn validated(budget: &Res<CaptureBudget>) -> CaptureBudget {
+    let mut b = **budget;
+    let report = budget.is_changed();
+    if b.faces_per_frame == 0 {
+        if report {
+            warn!("CaptureBudget::faces_per_frame 0 would render no probe face; using 1");
+        }
+        b.faces_per_frame = 1;
+    }
+    if b.texels_per_frame == 0 {
+        if report {
+            warn!("CaptureBudget::texels_per_frame 0 would render no probe face; using no texel limit");
+        }
+        b.texels_per_frame = u64::MAX;
+    }
+    if b.bounces == 0 {
+        if report {
+            warn!("CaptureBudget::bounces 0 is invalid; using 1");
+        }
+        b.bounces = 1;
+    }
+    b
+}
+
+/// A probe's mode with bad values replaced (warned about when the probe changes).
+fn mode(entity: Entity, probe: &Ref<ReflectionProbe>) -> ProbeUpdate {
+    match probe.update {
+        ProbeUpdate::Interval(0) => {
+            if probe.is_changed() {
+                warn!("ReflectionProbe on {entity}: ProbeUpdate::Interval(0) is invalid; using Interval(1)");
+            }
+            ProbeUpdate::Interval(1)
+        }
+        mode => mode,
+    }
+}
+
+type ProbeItem<'a> =
+    (Entity, Ref<'a, ReflectionProbe>, &'a ProbeCapture, &'a GlobalTransform, &'a mut ProbeSchedule);
+type SamplerItem<'a> = (
+    &'a ProbeSampler,
+    &'a GlobalTransform,
+    Option<&'a Aabb>,
+    &'a Mesh3d,
+    Option<&'a RenderLayers>,
+    &'a InheritedVisibility,
+);
+
+/// Decides which faces render this frame and turns their capture cameras on, the others off.
+#[allow(clippy::too_many_arguments)]
+fn update_faces(
+    mut probes: Query<ProbeItem, Without<ProbeFaceCamera>>,
+    mut face_cameras: Query<(&mut Camera, &RenderLayers), With<ProbeFaceCamera>>,
+    views: Query<(&Camera, &GlobalTransform, &Projection), (With<Camera3d>, Without<ProbeFaceCamera>)>,
+    samplers: Query<SamplerItem>,
+    meshes: Res<Assets<Mesh>>,
+    mut mesh_patches: Local<HashMap<AssetId<Mesh>, demand::Patches>>,
+    mut inputs: changes::ChangeInputs,
+    budget: Res<CaptureBudget>,
+    mut ready: MessageWriter<ProbeReady>,
+    mut stats: ResMut<ProbeStats>,
+) {
+    let budget = validated(&budget);
+    let changes = changes::collect(&mut inputs);
+    for mesh in &changes.meshes {
+        mesh_patches.remove(mesh);
+    }
+
+    // Where each probe is and what it sees.
+    let places: HashMap<Entity, (Vec3, f32, RenderLayers)> = probes
+        .iter()
+        .map(|(e, _, capture, t, _)| {
+            let layers = face_cameras.get(capture.cameras[0]).map(|(_, l)| l.clone()).unwrap_or_default();
+            (e, (t.translation(), capture.settings.far, layers))
+        })
+        .collect();
+
+    // Demand from the cameras and the captures.
+    let cameras: Vec<demand::CameraView> = views
+        .iter()
+        .filter(|(c, ..)| c.is_active)
+        .filter_map(|(c, t, p)| {
+            let aspect = c.logical_viewport_size().map_or(1.0, |s| if s.y > 0.0 { s.x / s.y } else { 1.0 });
+            demand::CameraView::new(t, p, aspect)
+        })
+        .collect();
+    let sphere = demand::sphere_patches();
+    let mut sampled: HashSet<Entity> = HashSet::default();
+    let objects: Vec<demand::Sampler> = samplers
+        .iter()
+        .filter(|(s, ..)| places.contains_key(&s.probe))
+        .filter_map(|(s, t, aabb, mesh, layers, visibility)| {
+            sampled.insert(s.probe);
+            if !visibility.get() {
+                return None;
+            }
+            if !mesh_patches.contains_key(&mesh.id())
+                && let Some(patches) = meshes.get(mesh.id()).and_then(demand::mesh_patches)
+            {
+                mesh_patches.insert(mesh.id(), patches);
+            }
+            // A mesh still loading counts as a sphere.
+            let patches = mesh_patches.get(&mesh.id()).unwrap_or(&sphere);
+            Some(demand::Sampler::new(s, t, aabb, patches, layers.cloned().unwrap_or_default()))
+        })
+        .collect();
+    let demand = demand::face_demand(&cameras, &objects, &places);
+
+    // Changes, carried to the probes that see the objects of a changed probe.
+    let sees = |viewer: Entity, probe: Entity| {
+        let (eye, far, layers) = &places[&viewer];
+        objects.iter().any(|s| {
+            s.probe == probe && s.layers.intersects(layers) && s.centre.distance(*eye) - s.radius <= *far
+        })
+    };
+    let mut reached: Vec<Entity> =
+        places.iter().filter(|(e, (c, far, l))| changes.reaches(**e, *c, *far, l)).map(|(e, _)| *e).collect();
+    let mut seen: HashSet<Entity> = reached.iter().copied().collect();
+    let mut i = 0;
+    while i < reached.len() {
+        let probe = reached[i];
+        for &viewer in places.keys() {
+            if viewer != probe && !seen.contains(&viewer) && sees(viewer, probe) {
+                seen.insert(viewer);
+                reached.push(viewer);
+            }
+        }
+        i += 1;
+    }
+    let linked = |p: Entity| places.keys().any(|&q| q != p && (sees(p, q) || sees(q, p)));
+
+    // Due faces, listed by probe position: ties in priority go the same way whatever the
+    // spawn order.
+    let mut order: Vec<(Entity, Vec3)> = places.iter().map(|(e, (p, ..))| (*e, *p)).collect();
+    order.sort_by(|a, b| {
+        (a.1.x.total_cmp(&b.1.x))
+            .then(a.1.y.total_cmp(&b.1.y))
+            .then(a.1.z.total_cmp(&b.1.z))
+            .then(a.0.cmp(&b.0))
+    });
+    let mut due = Vec::new();
+    let mut keys = Vec::new();
+    let mut next = ProbeStats::default();
+    for &(entity, _) in &order {
+        let Ok((entity, probe, capture, _, mut state)) = probes.get_mut(entity) else { continue };
+        next.probes += 1;
+        next.texture_bytes += capture.texture_bytes();
+        let state = state.bypass_change_detection();
+        if state.cameras != Some(capture.cameras) {
+            *state = ProbeSchedule { cameras: Some(capture.cameras), ..default() };
+        }
+        for age in state.age.iter_mut().flatten() {
+            *age = age.saturating_add(1);
+        }
+        state.rendering = [false; 6];
+        state.demand = sampled.contains(&entity).then(|| demand.get(&entity).copied().unwrap_or([0.0; 6]));
+        let mode = mode(entity, &probe);
+        if mode == ProbeUpdate::OnChange && seen.contains(&entity) {
+            let owed = if linked(entity) { budget.bounces } else { 1 };
+            for p in &mut state.pending {
+                *p = (*p).max(owed);
+            }
+        }
+        let texels = (capture.settings.resolution as u64).pow(2);
+        for face in 0..6 {
+            let needed = state.needed(face);
+            let fresh = state.age[face].is_none();
+            let is_due = capture.transform_ok
+                && match mode {
+                    ProbeUpdate::EveryFrame => needed,
+                    ProbeUpdate::Interval(n) => needed && state.age[face].is_none_or(|a| a >= n),
+                    ProbeUpdate::OnChange => needed && (fresh || state.pending[face] > 0),
+                    ProbeUpdate::Once => !state.ready && state.captures[face] < budget.bounces,
+                    ProbeUpdate::Paused => false,
+                };
+            next.faces_unseen += (!needed) as u32;
+            if is_due {
+                let period = if let ProbeUpdate::Interval(n) = mode { n } else { 1 };
+                let demand = state.demand.map_or(f32::INFINITY, |d| d[face]);
+                due.push(schedule::Due { age: state.age[face], period, demand, texels });
+                keys.push((entity, face));
+            }
+        }
+    }
+    next.faces_due = due.len() as u32;
+    // Demand relative to the most demanded due face; faces of probes nobody names count as most.
+    let top = due.iter().map(|d| d.demand).filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    for d in &mut due {
+        d.demand = if d.demand.is_finite() && top > 0.0 { d.demand / top } else { 1.0 };
+    }
+    let picked = schedule::pick(&due, budget.faces_per_frame, budget.texels_per_frame);
+
+    // Apply the pick.
+    for &i in &picked {
+        let (entity, face) = keys[i];
+        let Ok((_, probe, _, _, mut state)) = probes.get_mut(entity) else { continue };
+        let state = state.bypass_change_detection();
+        // An interval probe's first capture sets its phase, so probes spawned together
+        // spread over the interval.
+        state.age[face] = match (state.age[face], mode(entity, &probe)) {
+            (None, ProbeUpdate::Interval(n)) => Some(entity.index_u32() % n),
+            _ => Some(0),
+        };
+        state.rendering[face] = true;
+        state.captures[face] = state.captures[face].saturating_add(1);
+        state.pending[face] = state.pending[face].saturating_sub(1);
+        next.faces_rendered += 1;
+        next.texels_rendered += due[i].texels;
+    }
+    for (entity, probe, capture, _, mut state) in &mut probes {
+        if probe.update == ProbeUpdate::Once
+            && !state.ready
+            && state.captures.iter().all(|&c| c >= budget.bounces)
+        {
+            state.ready = true;
+            ready.write(ProbeReady { probe: entity });
+        }
+        for (face, &camera) in capture.cameras.iter().enumerate() {
+            if let Ok((mut camera, _)) = face_cameras.get_mut(camera) {
+                let active = state.rendering[face];
+                if camera.is_active != active {
+                    camera.is_active = active;
+                }
+            }
+        }
+        // Inspectors and tests read the state; it changes every frame.
+        state.set_changed();
+    }
+    *stats = next;
+}
