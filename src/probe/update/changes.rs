@@ -106,17 +106,9 @@ fn edited<A: Asset>(events: &mut MessageReader<AssetEvent<A>>) -> bool {
 pub(super) fn collect(inputs: &mut ChangeInputs) -> Changes {
     let mut changes = Changes::default();
     for (entity, transform, aabb, layers) in &inputs.meshes {
-        let (centre, radius) = match aabb {
-            Some(a) => {
-                let m = transform.affine().matrix3;
-                let h = Vec3::from(a.half_extents);
-                (
-                    transform.transform_point(a.center.into()),
-                    h.x * m.x_axis.length() + h.y * m.y_axis.length() + h.z * m.z_axis.length(),
-                )
-            }
-            None => (transform.translation(), 0.0),
-        };
+        let (centre, radius) = aabb.map_or((transform.translation(), 0.0), |a| {
+            super::bounding_sphere(transform, a.center.into(), a.half_extents.into())
+        });
         let place = (centre, radius, layers.cloned().unwrap_or_default());
         if let Some(old) = inputs.last_places.insert(entity, place.clone()) {
             changes.places.push(old);

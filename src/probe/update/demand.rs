@@ -185,12 +185,8 @@ impl Sampler {
         let affine = transform.affine();
         let (local_centre, local_half) =
             aabb.map_or((Vec3::ZERO, Vec3::ONE), |a| (Vec3::from(a.center), Vec3::from(a.half_extents)));
-        let centre = affine.transform_point3(local_centre);
-        // |M · (±h)| ≤ Σ hᵢ |Mᵢ| bounds every corner of the box.
+        let (centre, radius) = super::bounding_sphere(transform, local_centre, local_half);
         let m3 = affine.matrix3;
-        let radius = local_half.x * m3.x_axis.length()
-            + local_half.y * m3.y_axis.length()
-            + local_half.z * m3.z_axis.length();
         // Areas and normals under the transform: n' ∝ M⁻ᵀ n, A' = A · |det M| · |M⁻ᵀ n|.
         let m = Mat3::from(m3);
         let det = m.determinant().abs();

@@ -175,6 +175,14 @@ pub(super) fn plugin(app: &mut App) {
         .add_systems(PostUpdate, update_faces.in_set(ProbeSystems::Update));
 }
 
+/// A sphere around the local box (`centre`, half extents `half`) under `transform`:
+/// `|M · (±h)| ≤ Σ hᵢ |Mᵢ|` bounds every corner.
+fn bounding_sphere(transform: &GlobalTransform, centre: Vec3, half: Vec3) -> (Vec3, f32) {
+    let m = transform.affine().matrix3;
+    let radius = half.x * m.x_axis.length() + half.y * m.y_axis.length() + half.z * m.z_axis.length();
+    (transform.transform_point(centre), radius)
+}
+
 /// The budget with bad values replaced (warned about once per change).
 fn validated(budget: &Res<CaptureBudget>) -> CaptureBudget {
     let mut b = **budget;
@@ -356,7 +364,7 @@ fn update_faces(
                 let period = if let ProbeUpdate::Interval(n) = mode { n } else { 1 };
                 let demand = state.demand.map_or(f32::INFINITY, |d| d[face]);
                 due.push(schedule::Due { age: state.age[face], period, demand, texels });
-                keys.push((entity, face));
+                keys.push((entity, face, mode));
             }
         }
     }
@@ -370,12 +378,12 @@ fn update_faces(
 
     // Apply the pick.
     for &i in &picked {
-        let (entity, face) = keys[i];
-        let Ok((_, probe, _, _, mut state)) = probes.get_mut(entity) else { continue };
+        let (entity, face, mode) = keys[i];
+        let Ok((.., mut state)) = probes.get_mut(entity) else { continue };
         let state = state.bypass_change_detection();
         // An interval probe's first capture sets its phase, so probes spawned together
         // spread over the interval.
-        state.age[face] = match (state.age[face], mode(entity, &probe)) {
+        state.age[face] = match (state.age[face], mode) {
             (None, ProbeUpdate::Interval(n)) => Some(entity.index_u32() % n),
             _ => Some(0),
         };
