@@ -14,7 +14,11 @@
 //!   cubemaps): the baseline frame;
 //! - `every face every frame`: no budget, `EveryFrame` (the seed report's method): the image
 //!   baseline;
-//! - budgets and modes: the default budget, smaller budgets, `Interval(4)`, `OnChange`;
+//! - budgets and modes: the default budget, other budgets, `Interval(4)`, `OnChange`,
+//!   `AutoResolution`;
+//! - `sun shadows`: the showcase's sun casting shadows, against probes off with the same sun:
+//!   captures with shadows, and without (`ReflectionProbe::shadows: false`, scored by FLIP
+//!   against the shadowed captures' images);
 //! - `static`: nothing moves, `OnChange` probes, timed after convergence against the same
 //!   static scene with probes off;
 //! - `64 probes`: the showcase plus 58 small mirror spheres with probes, at the default
@@ -38,7 +42,7 @@ use bevy::prelude::*;
 use bevy_prism::eval::metrics::flip_map;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
 use bevy_prism::prelude::*;
-use bevy_prism::probe::ProbeStats;
+use bevy_prism::probe::{AutoResolution, ProbeStats};
 use clap::Parser;
 
 /// Frame cost and image error of capture budgets and update modes on the showcase.
@@ -70,6 +74,11 @@ struct Config {
     freeze_after: Option<u32>,
     moving: bool,
     extra_probes: u32,
+    /// `AutoResolution` on every probe.
+    auto: Option<AutoResolution>,
+    /// The sun casts shadows; `capture_shadows` is every probe's `shadows`.
+    sun_shadows: bool,
+    capture_shadows: bool,
 }
 
 struct Row {
@@ -152,6 +161,21 @@ fn run_row(
     r.app_mut().add_systems(Update, showcase::model_fallback);
     showcase::spawn(r.world_mut(), args.resolution);
     spawn_extra_probes(&mut r, config.extra_probes, args.resolution);
+    let mut lights = r.world_mut().query::<&mut DirectionalLight>();
+    for mut light in lights.iter_mut(r.world_mut()) {
+        light.shadow_maps_enabled = config.sun_shadows;
+    }
+    let mut probes = r.world_mut().query::<(Entity, &mut ReflectionProbe)>();
+    let mut auto = Vec::new();
+    for (entity, mut probe) in probes.iter_mut(r.world_mut()) {
+        probe.shadows = config.capture_shadows;
+        if probe.update != ProbeUpdate::Once {
+            auto.extend(config.auto.map(|a| (entity, a)));
+        }
+    }
+    for (entity, a) in auto {
+        r.world_mut().entity_mut(entity).insert(a);
+    }
     let sky = r.world().resource::<AssetServer>().load(showcase::sky_path("sky"));
     let bundle = r.main_camera();
     let camera = r
@@ -194,7 +218,15 @@ fn run_row(
             }
         }
     }
-    eprintln!("{}: {} done", row.adapter, config.name);
+    let mut sizes: Vec<u32> = r
+        .world_mut()
+        .query::<(&ProbeCubemap, &ReflectionProbe)>()
+        .iter(r.world())
+        .filter(|(_, p)| p.update != ProbeUpdate::Once)
+        .map(|(c, _)| c.resolution)
+        .collect();
+    sizes.sort_unstable();
+    eprintln!("{}: {} done (face sizes at the end: {sizes:?})", row.adapter, config.name);
     Ok(row)
 }
 
@@ -213,16 +245,24 @@ fn run(args: Args) -> Result<(), String> {
         freeze_after: None,
         moving: true,
         extra_probes: 0,
+        auto: None,
+        sun_shadows: false,
+        capture_shadows: true,
     };
     let off = Config { freeze_after: Some(0), ..row("probes off", CaptureBudget::UNLIMITED, every) };
     let all = row("every face every frame", CaptureBudget::UNLIMITED, every);
     let configs = [
-        row("default budget (24 faces), EveryFrame", default, every),
+        row("default budget (6 faces), EveryFrame", default, every),
+        row("budget 24 faces, EveryFrame", faces(24), every),
         row("budget 12 faces, EveryFrame", faces(12), every),
         row("budget 6 faces, EveryFrame", faces(6), every),
         row("budget 3 faces, EveryFrame", faces(3), every),
         row("no budget, Interval(4)", CaptureBudget::UNLIMITED, ProbeUpdate::Interval(4)),
         row("default budget, OnChange", default, ProbeUpdate::OnChange),
+        Config {
+            auto: Some(AutoResolution { min: 16, max: 128 }),
+            ..row("default budget, AutoResolution 16..=128", default, every)
+        },
     ];
     let wanted = |name: &str| args.only.as_deref().is_none_or(|o| o.split(',').any(|o| name.contains(o)));
     let mut reference = Vec::new();
@@ -251,6 +291,20 @@ fn run(args: Args) -> Result<(), String> {
             &mut Vec::new(),
             false,
         )?);
+    }
+    let mut shadow_rows = Vec::new();
+    if wanted("shadows") {
+        let sun = |c: Config| Config { sun_shadows: true, ..c };
+        let mut shadowed = Vec::new();
+        let off = Config { name: "sun shadows, probes off", ..sun(off) };
+        shadow_rows.push(run_row(&args, off, &mut Vec::new(), false)?);
+        let with = sun(row("sun shadows, default budget, captures shadowed", default, every));
+        shadow_rows.push(run_row(&args, with, &mut shadowed, true)?);
+        let without = Config {
+            capture_shadows: false,
+            ..sun(row("sun shadows, default budget, captures shadow-free", default, every))
+        };
+        shadow_rows.push(run_row(&args, without, &mut shadowed, false)?);
     }
     let mut many_rows = Vec::new();
     if wanted("64") {
@@ -318,6 +372,11 @@ fn run(args: Args) -> Result<(), String> {
     if let [off, on] = &static_rows[..] {
         report(off, off);
         report(on, off);
+    }
+    if let [off, with, without] = &shadow_rows[..] {
+        report(off, off);
+        report(with, off);
+        report(without, off);
     }
     if let [few, many, many_off] = &many_rows[..] {
         report(few, &base);

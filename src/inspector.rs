@@ -3,7 +3,9 @@
 //! [`PrismInspectorPlugin`] adds one window to the primary egui context (the first window
 //! camera, or the camera with `bevy_egui::PrimaryEguiContext`): frame time, probe count, faces
 //! rendered this frame (and due, deferred by the budget, unseen), the [`CaptureBudget`] and
-//! probe texture memory; every probe's resolution, update mode, staleness and planes; every [`RefractiveMaterial`] in use with its index of refraction, Abbe number,
+//! probe texture memory; every probe's resolution (fixed, or [`AutoResolution`] with the size
+//! it chose), update mode, staleness, capture shadows and planes; every [`RefractiveMaterial`]
+//! in use with its index of refraction, Abbe number,
 //! dispersion sampling, Fresnel model, reflectance, tint and base colour. Values are written
 //! back only when they change, so an idle inspector costs no material or probe rebuilds.
 //!
@@ -22,7 +24,9 @@ use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 
 use crate::RefractiveMaterial;
 use crate::optics::{DispersionSampling, FresnelModel};
-use crate::probe::{CaptureBudget, ProbeSchedule, ProbeStats, ProbeUpdate, ReflectionProbe};
+use crate::probe::{
+    AutoResolution, CaptureBudget, ProbeCubemap, ProbeSchedule, ProbeStats, ProbeUpdate, ReflectionProbe,
+};
 
 /// Adds the inspector window (and egui and frame-time diagnostics if missing).
 pub struct PrismInspectorPlugin;
@@ -41,7 +45,9 @@ impl Plugin for PrismInspectorPlugin {
 
 const RESOLUTIONS: [u32; 7] = [16, 32, 64, 128, 256, 512, 1024];
 
+#[allow(clippy::too_many_arguments)]
 fn inspector_window(
+    mut commands: Commands,
     mut contexts: EguiContexts,
     mut probes: Query<ProbeRow>,
     objects: Query<(Entity, Option<&Name>, &MeshMaterial3d<RefractiveMaterial>)>,
@@ -54,13 +60,36 @@ fn inspector_window(
     let Ok(ctx) = contexts.ctx_mut() else { return };
     egui::Window::new("bevy_prism").default_width(320.0).show(ctx, |ui| {
         egui::ScrollArea::vertical().max_height(640.0).show(ui, |ui| {
-            inspector_contents(ui, &mut probes, &objects, &mut materials, &stats, &mut budget, &diagnostics)
+            let toggled = inspector_contents(
+                ui,
+                &mut probes,
+                &objects,
+                &mut materials,
+                &stats,
+                &mut budget,
+                &diagnostics,
+            );
+            for (entity, automatic) in toggled {
+                if automatic {
+                    commands.entity(entity).insert(AutoResolution::default());
+                } else {
+                    commands.entity(entity).remove::<AutoResolution>();
+                }
+            }
         });
     });
 }
 
-type ProbeRow = (Entity, Option<&'static Name>, &'static mut ReflectionProbe, &'static ProbeSchedule);
+type ProbeRow = (
+    Entity,
+    Option<&'static Name>,
+    &'static mut ReflectionProbe,
+    &'static ProbeSchedule,
+    Option<&'static ProbeCubemap>,
+    Has<AutoResolution>,
+);
 
+/// Draws the window's contents; returns the probes whose automatic size was switched (on/off).
 fn inspector_contents(
     ui: &mut egui::Ui,
     probes: &mut Query<ProbeRow>,
@@ -69,7 +98,8 @@ fn inspector_contents(
     stats: &ProbeStats,
     budget: &mut ResMut<CaptureBudget>,
     diagnostics: &DiagnosticsStore,
-) {
+) -> Vec<(Entity, bool)> {
+    let mut toggled = Vec::new();
     let frame_ms =
         diagnostics.get(&FrameTimeDiagnosticsPlugin::FRAME_TIME).and_then(|d| d.smoothed()).unwrap_or(0.0);
     ui.label(format!("frame {frame_ms:.1} ms ({:.0} fps)", 1000.0 / frame_ms.max(1e-3)));
@@ -87,17 +117,22 @@ fn inspector_contents(
     ));
     budget_controls(ui, budget);
     egui::CollapsingHeader::new("Probes").default_open(true).show(ui, |ui| {
-        for (entity, name, mut probe, schedule) in probes.iter_mut() {
+        for (entity, name, mut probe, schedule, cubemap, auto) in probes.iter_mut() {
             let mut edit = probe.clone();
             ui.separator();
             ui.label(name.map_or_else(|| entity.to_string(), |n| n.to_string()));
             let rendering = schedule.rendering.iter().filter(|r| **r).count();
             let stale =
                 schedule.staleness().map_or("never captured".to_string(), |s| format!("{s} frames stale"));
-            ui.label(format!("{rendering}/6 faces this frame · {stale}"));
-            probe_controls(ui, entity, &mut edit);
+            let size = cubemap.map_or("no cubemap".to_string(), |c| format!("{}²", c.resolution));
+            ui.label(format!("{size} · {rendering}/6 faces this frame · {stale}"));
+            let mut automatic = auto;
+            probe_controls(ui, entity, &mut edit, &mut automatic);
             if edit != *probe {
                 *probe = edit;
+            }
+            if automatic != auto {
+                toggled.push((entity, automatic));
             }
         }
     });
@@ -119,17 +154,21 @@ fn inspector_contents(
             }
         }
     });
+    toggled
 }
 
-fn probe_controls(ui: &mut egui::Ui, entity: Entity, probe: &mut ReflectionProbe) {
+fn probe_controls(ui: &mut egui::Ui, entity: Entity, probe: &mut ReflectionProbe, automatic: &mut bool) {
     ui.horizontal(|ui| {
-        egui::ComboBox::from_id_salt(("resolution", entity))
-            .selected_text(format!("{}²", probe.resolution))
-            .show_ui(ui, |ui| {
-                for r in RESOLUTIONS {
-                    ui.selectable_value(&mut probe.resolution, r, format!("{r}²"));
-                }
-            });
+        ui.checkbox(automatic, "auto size");
+        if !*automatic {
+            egui::ComboBox::from_id_salt(("resolution", entity))
+                .selected_text(format!("{}²", probe.resolution))
+                .show_ui(ui, |ui| {
+                    for r in RESOLUTIONS {
+                        ui.selectable_value(&mut probe.resolution, r, format!("{r}²"));
+                    }
+                });
+        }
         egui::ComboBox::from_id_salt(("update", entity))
             .selected_text(format!("{:?}", probe.update))
             .show_ui(ui, |ui| {
@@ -145,6 +184,7 @@ fn probe_controls(ui: &mut egui::Ui, entity: Entity, probe: &mut ReflectionProbe
             });
     });
     ui.horizontal(|ui| {
+        ui.checkbox(&mut probe.shadows, "shadows");
         ui.label("near");
         ui.add(egui::DragValue::new(&mut probe.near).speed(0.01).range(0.001..=10.0));
         ui.label("far");

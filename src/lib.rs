@@ -85,7 +85,8 @@ use bevy::prelude::*;
 pub use material::{RefractiveMaterial, UseProbe};
 pub use optics::{DispersionSampling, FresnelModel};
 pub use probe::{
-    CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
+    AutoResolution, CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate,
+    ReflectionProbe,
 };
 
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
@@ -94,7 +95,8 @@ pub mod prelude {
     pub use crate::material::{RefractiveMaterial, UseProbe};
     pub use crate::optics::{DispersionSampling, FresnelModel};
     pub use crate::probe::{
-        CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
+        AutoResolution, CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate,
+        ReflectionProbe,
     };
     pub use crate::skybox::EquirectSkybox;
 }

@@ -13,11 +13,12 @@ use core::any::TypeId;
 use core::f32::consts::FRAC_PI_2;
 
 use bevy::asset::RenderAssetUsages;
-use bevy::camera::visibility::{RenderLayers, VisibleEntities};
+use bevy::camera::visibility::{CascadesVisibleEntities, RenderLayers, VisibleEntities};
 use bevy::camera::{Exposure, Hdr, RenderTarget};
 use bevy::core_pipeline::Skybox;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::ecs::entity::EntityHashSet;
+use bevy::light::SimulationLightSystems;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
@@ -26,14 +27,16 @@ use bevy::render::render_resource::{
 use bevy::render::renderer::RenderDevice;
 
 use super::{
-    CAPTURE_ORDER, CaptureDistance, ProbeBackground, ProbeCapture, ProbeCubemap, ProbeFaceCamera,
-    ProbeFaceTarget, ProbeSettings, ProbeSky, ProbeSystems, ReflectionProbe,
+    AutoResolution, CAPTURE_ORDER, CaptureDistance, ProbeBackground, ProbeCapture, ProbeCubemap,
+    ProbeFaceCamera, ProbeFaceTarget, ProbeSettings, ProbeSky, ProbeSystems, ReflectionProbe,
+    WantedResolution,
 };
 use crate::cubemap::{self, FACE_NAMES, face_rotation};
 
 pub(super) fn plugin(app: &mut App) {
     app.add_systems(PostUpdate, (sync_probe_settings, follow_probes).chain().in_set(ProbeSystems::Capture))
         .add_systems(PostUpdate, exclude_probe_from_own_views.in_set(ProbeSystems::ExcludeSelf))
+        .add_systems(PostUpdate, drop_capture_shadows.after(SimulationLightSystems::CheckLightVisibility))
         .add_observer(teardown_on_remove);
 }
 
@@ -98,10 +101,14 @@ fn cube_image(resolution: u32) -> Image {
 }
 
 fn despawn_capture(commands: &mut Commands, probe: Entity, capture: &ProbeCapture) {
+    despawn_views(commands, capture);
+    commands.entity(probe).try_remove::<(ProbeCapture, ProbeCubemap, ProbeSky, ProbeRejected)>();
+}
+
+fn despawn_views(commands: &mut Commands, capture: &ProbeCapture) {
     for camera in capture.cameras {
         commands.entity(camera).try_despawn();
     }
-    commands.entity(probe).try_remove::<(ProbeCapture, ProbeCubemap, ProbeSky, ProbeRejected)>();
 }
 
 fn teardown_on_remove(
@@ -114,25 +121,50 @@ fn teardown_on_remove(
     }
 }
 
+type ProbeSettingsItem<'a> = (
+    Entity,
+    Ref<'a, ReflectionProbe>,
+    Option<Ref<'a, RenderLayers>>,
+    Option<&'a ProbeCapture>,
+    Has<ProbeRejected>,
+    Option<Ref<'a, AutoResolution>>,
+    Option<Ref<'a, WantedResolution>>,
+);
+
 /// Capture views for validated settings: rejects bad settings, updates the views in place when
-/// the textures can stay, and rebuilds them otherwise.
+/// the textures can stay, and rebuilds them otherwise (a new size keeps the old cubemap bound
+/// until the new one is captured).
 fn sync_probe_settings(
     mut commands: Commands,
-    probes: Query<
-        (Entity, Ref<ReflectionProbe>, Option<Ref<RenderLayers>>, Option<&ProbeCapture>, Has<ProbeRejected>),
-        Without<ProbeFaceCamera>,
-    >,
+    probes: Query<ProbeSettingsItem, Without<ProbeFaceCamera>>,
     mut cameras: Query<(&mut Projection, &mut RenderLayers, &mut CaptureDistance), With<ProbeFaceCamera>>,
     mut images: ResMut<Assets<Image>>,
     device: Option<Res<RenderDevice>>,
 ) {
     let max = device.map_or(2048, |d| d.limits().max_texture_dimension_2d);
-    for (entity, probe, layers, capture, rejected) in &probes {
+    for (entity, probe, layers, capture, rejected, auto, wanted) in &probes {
         let layers_changed = layers.as_ref().is_some_and(|l| l.is_changed());
-        if (capture.is_some() || rejected) && !probe.is_changed() && !layers_changed {
+        let size_changed = auto.as_ref().is_some_and(|a| a.is_changed())
+            || wanted.as_ref().is_some_and(|w| w.is_changed())
+            || (auto.is_none() && wanted.is_some());
+        if (capture.is_some() || rejected) && !probe.is_changed() && !layers_changed && !size_changed {
             continue;
         }
-        let settings = match validate(&probe, max) {
+        if auto.is_none() && wanted.is_some() {
+            commands.entity(entity).remove::<WantedResolution>();
+        }
+        // An automatic size: the one `update` chose, or the probe's own size clamped to the range.
+        let sized;
+        let probe = match &auto {
+            Some(auto) => {
+                let (min, max) = auto.range();
+                let resolution = wanted.map_or(probe.resolution, |w| w.0).clamp(min, max);
+                sized = ReflectionProbe { resolution, ..ReflectionProbe::clone(&probe) };
+                &sized
+            }
+            None => &*probe,
+        };
+        let settings = match validate(probe, max) {
             Ok((settings, warnings)) => {
                 for w in warnings {
                     warn!("ReflectionProbe on {entity}: {w}");
@@ -159,10 +191,12 @@ fn sync_probe_settings(
                 commands.entity(entity).insert(ProbeCapture { settings, ..capture.clone() });
             }
             _ => {
+                // A probe that had views keeps its cubemap bound until the new one is captured.
                 if let Some(capture) = capture {
-                    despawn_capture(&mut commands, entity, capture);
+                    despawn_views(&mut commands, capture);
                 }
-                build_views(&mut commands, &mut images, entity, settings, projection, view_layers);
+                let first = capture.is_none();
+                build_views(&mut commands, &mut images, entity, settings, projection, view_layers, first);
             }
         }
     }
@@ -203,7 +237,7 @@ fn update_views(
     }
 }
 
-/// A new cubemap, six face images and their cameras.
+/// A new cubemap, six face images and their cameras; `first`: also bind the cubemap.
 fn build_views(
     commands: &mut Commands,
     images: &mut Assets<Image>,
@@ -211,6 +245,7 @@ fn build_views(
     settings: ProbeSettings,
     projection: Projection,
     layers: RenderLayers,
+    first: bool,
 ) {
     let cube = images.add(cube_image(settings.resolution));
     let face_images: [Handle<Image>; 6] =
@@ -240,10 +275,10 @@ fn build_views(
             ))
             .id()
     });
-    commands.entity(probe).insert((
-        ProbeCubemap { image: cube, resolution: settings.resolution },
-        ProbeCapture { cameras, settings, transform_ok: true },
-    ));
+    if first {
+        commands.entity(probe).insert(ProbeCubemap { image: cube.clone(), resolution: settings.resolution });
+    }
+    commands.entity(probe).insert(ProbeCapture { cameras, cube, settings, transform_ok: true });
 }
 
 /// The background a probe's captures show, resolved once per frame.
@@ -406,6 +441,35 @@ fn exclude_probe_from_own_views(
         // registers that class); other classes (lights, gizmos) are left alone.
         if let Some(list) = visible.entities.get_mut(&TypeId::of::<Mesh3d>()) {
             list.retain(|e| !set.contains(e));
+        }
+    }
+}
+
+/// Empties the shadow cascades of the capture views of probes with `shadows: false`: Bevy
+/// still renders those cascades (it keeps one set per view), but with nothing in them.
+fn drop_capture_shadows(
+    mut lights: Query<&mut CascadesVisibleEntities>,
+    cameras: Query<(Entity, &ProbeFaceCamera, &Camera)>,
+    probes: Query<&ReflectionProbe>,
+    mut shadowless: Local<Vec<Entity>>,
+) {
+    shadowless.clear();
+    shadowless.extend(
+        cameras
+            .iter()
+            .filter(|(_, face, camera)| camera.is_active && probes.get(face.probe).is_ok_and(|p| !p.shadows))
+            .map(|(e, ..)| e),
+    );
+    if shadowless.is_empty() {
+        return;
+    }
+    for mut cascades in &mut lights {
+        for view in shadowless.iter() {
+            if let Some(lists) = cascades.entities.get_mut(view) {
+                for list in lists.iter_mut() {
+                    list.entities.clear();
+                }
+            }
         }
     }
 }

@@ -11,7 +11,9 @@
 //!   cycle, validation of the probe's settings, and self-exclusion;
 //! - `update` (main world): which faces render this frame: each probe's [`ProbeUpdate`]
 //!   mode, what the cameras sample of it ([`ProbeSampler`]), what changed, and the global
-//!   [`CaptureBudget`] ([`ProbeSchedule`], [`ProbeStats`], [`ProbeReady`]);
+//!   [`CaptureBudget`] ([`ProbeSchedule`], [`ProbeStats`], [`ProbeReady`]); the face size an
+//!   [`AutoResolution`] probe wants (applied by `capture` in the next frame); which shadow
+//!   casters the capture views draw ([`ReflectionProbe::shadows`]);
 //! - `render` (render world): the distance pass that stores each texel's distance in its alpha
 //!   channel, and the copy of the freshly rendered faces into the sampled [`ProbeCubemap`],
 //!   placed after all captures and before every other camera, which makes multi-bounce
@@ -27,6 +29,12 @@
 //! computes visibility, so an object never captures its own inside. Your `RenderLayers` are
 //! never changed. The probe's meshes still cast shadows into its own captures (a real object
 //! would shadow the floor around it).
+//!
+//! ## Changing resolution
+//! A probe whose resolution changes (by hand or through [`AutoResolution`]) gets new capture
+//! views and a new cubemap, but its [`ProbeCubemap`] keeps the old image until every face the
+//! new one needs has been captured (in an earlier frame, so other probes never see a black
+//! face either): materials never flash black, under any budget. The old image is then dropped.
 
 mod capture;
 mod render;
@@ -89,6 +97,14 @@ pub struct ReflectionProbe {
     pub update: ProbeUpdate,
     /// Render layers the capture views see; `None` uses the probe entity's own layers.
     pub capture_layers: Option<RenderLayers>,
+    /// Whether shadowed directional lights cast shadows in the captures (default `true`).
+    ///
+    /// Bevy 0.19 renders a shadowed directional light's cascades (4 by default) once more for
+    /// every camera view, capture faces included; with `false` the capture views draw no
+    /// shadow casters into their cascades, so the captured scene is lit as if nothing cast a
+    /// shadow (Bevy still clears those cascades). Point and spot light shadows are shared by
+    /// all views and stay. `examples/bench_budget` measures what this saves.
+    pub shadows: bool,
 }
 
 impl Default for ReflectionProbe {
@@ -100,9 +116,68 @@ impl Default for ReflectionProbe {
             background: ProbeBackground::Scene,
             update: ProbeUpdate::EveryFrame,
             capture_layers: None,
+            shadows: true,
         }
     }
 }
+
+/// On a [`ReflectionProbe`]: choose its face size from how large the objects that sample it
+/// appear on screen, instead of [`ReflectionProbe::resolution`] (which is then only the size
+/// of the first capture, clamped to `min..=max`).
+///
+/// The size is `π·D/8` rounded up to a power of two, where `D` is the largest on-screen
+/// extent, in pixels, of the bounding box of an object that samples the probe
+/// ([`ProbeSampler`]), over all active non-capture cameras: the centre of a mirror sphere of that diameter then shows
+/// about one cube texel per pixel (its reflected direction turns 4/D radians per pixel there,
+/// a face spans π/2 radians), the rest of it more. An object no camera sees gets `min`, a
+/// camera inside one gets `max`; a probe that no `ProbeSampler` names keeps its own
+/// resolution (clamped). The size grows as soon as it is needed and shrinks only
+/// when `π·D/8` falls below 0.4 of the current size, so objects near a threshold do not
+/// flip between sizes; a change never flashes black (see the module docs).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_prism::prelude::*;
+/// # use bevy_prism::probe::AutoResolution;
+/// fn spawn(mut commands: Commands) {
+///     commands.spawn((
+///         ReflectionProbe::default(),
+///         AutoResolution { min: 32, max: 256 },
+///         Transform::from_xyz(0.0, 1.0, 0.0),
+///     ));
+/// }
+/// ```
+///
+/// `min` and `max` are rounded to powers of two (`min` up, `max` down, within the adapter's
+/// limit); `min` 0 counts as 1, and `min > max` swaps them, with a warning naming the entity.
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
+#[reflect(Component, Default, Debug, Clone)]
+pub struct AutoResolution {
+    /// Smallest face size, in texels.
+    pub min: u32,
+    /// Largest face size, in texels.
+    pub max: u32,
+}
+
+impl Default for AutoResolution {
+    fn default() -> Self {
+        Self { min: 32, max: 256 }
+    }
+}
+
+impl AutoResolution {
+    /// `min..=max` as used: powers of two (`min` up, `max` down; 0 counts as 1; swapped if
+    /// reversed).
+    pub fn range(&self) -> (u32, u32) {
+        let (lo, hi) = (self.min.min(self.max).max(1), self.min.max(self.max).max(1));
+        let hi = 1u32 << (31 - hi.leading_zeros());
+        (lo.checked_next_power_of_two().unwrap_or(hi).min(hi), hi)
+    }
+}
+
+/// The face size `update` chose for an [`AutoResolution`] probe; `capture` applies it.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct WantedResolution(pub u32);
 
 /// What a probe's captures show behind all geometry.
 #[derive(Reflect, Clone, Debug, Default, PartialEq)]
@@ -207,6 +282,9 @@ pub(crate) struct ProbeSettings {
 pub(crate) struct ProbeCapture {
     /// The six capture cameras; their render targets hold the face images.
     pub cameras: [Entity; 6],
+    /// The cubemap the views write into; [`ProbeCubemap`] points at it once its needed faces
+    /// are captured (see "Changing resolution" in the module docs).
+    pub cube: Handle<Image>,
     pub settings: ProbeSettings,
     /// Whether the last transform was finite; captures are skipped while it is not.
     pub transform_ok: bool,
@@ -248,15 +326,20 @@ impl Plugin for ProbePlugin {
             .register_type::<ProbeCubemap>()
             .register_type::<ProbeFaceCamera>()
             .register_type::<ProbeSky>()
+            .register_type::<AutoResolution>()
             .configure_sets(
                 PostUpdate,
                 (
                     ProbeSystems::Capture
                         .after(TransformSystems::Propagate)
                         .before(VisibilitySystems::UpdateFrusta),
+                    // Before cascades are built: Bevy builds a directional light's cascades only
+                    // for the cameras active then, and panics when rendering an active view
+                    // that has none.
                     ProbeSystems::Update
                         .after(ProbeSystems::Capture)
-                        .before(VisibilitySystems::CheckVisibility),
+                        .before(VisibilitySystems::CheckVisibility)
+                        .before(SimulationLightSystems::UpdateDirectionalLightCascades),
                     ProbeSystems::ExcludeSelf
                         .after(VisibilitySystems::CheckVisibility)
                         .before(SimulationLightSystems::CheckLightVisibility),

@@ -106,6 +106,7 @@ fn seen(r: &mut HeadlessRenderer, probe: Entity, dir: Vec3) -> Vec3 {
 #[test]
 fn on_change_follows_what_changed() {
     let mut r = renderer();
+    every_face_every_frame(&mut r);
     let ([a, b], red) = two_islands(&mut r);
     r.settle(20);
     r.step(5);
@@ -227,7 +228,9 @@ fn budgeted_bounces_do_not_depend_on_spawn_order() {
 }
 
 /// Bad budgets and intervals fall back to sane values (with a warning) instead of stopping the
-/// probes: a budget of 0 faces renders one face per frame, `Interval(0)` every frame.
+/// probes: a budget of 0 faces renders one face per frame, `Interval(0)` every frame, and an
+/// `AutoResolution` with `min > max` uses the range between them (a mirror sphere filling much
+/// of the view asks for more than 32: it gets 32).
 #[test]
 fn bad_budget_and_interval_fall_back() {
     let mut r = renderer();
@@ -239,15 +242,29 @@ fn bad_budget_and_interval_fall_back() {
             Transform::IDENTITY,
         ))
         .id();
+    let sphere = mesh(&mut r, sphere(1.0));
+    let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+    let auto = r
+        .world_mut()
+        .spawn((
+            sphere,
+            mirror,
+            ReflectionProbe { resolution: 8, ..default() },
+            AutoResolution { min: 32, max: 8 },
+            Transform::from_xyz(0.0, 0.0, 2.0),
+        ))
+        .id();
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     for _ in 0..12 {
         r.step(1);
         assert_eq!(stats(&r).faces_rendered, 1);
     }
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
-    r.step(2);
-    assert_eq!(stats(&r).faces_rendered, 6, "Interval(0) acts as Interval(1)");
+    r.step(3);
+    assert!(schedule(&r, probe).rendering.iter().all(|&f| f), "Interval(0) acts as Interval(1)");
     assert_eq!(schedule(&r, probe).staleness(), Some(0));
+    let size = r.world().get::<bevy_prism::probe::ProbeCubemap>(auto).unwrap().resolution;
+    assert_eq!(size, 32, "AutoResolution {{ min: 32, max: 8 }} acts as 8..=32");
 }
 
 /// Soak under a budget of 4 faces: 1,000 cycles of spawning a mirror sphere with a probe,
@@ -389,4 +406,84 @@ fn a_nan_in_a_cubemap_is_gone_within_a_frame() {
         }
     }
     assert_eq!(r.read_main_view().unwrap().non_finite_count(), 0);
+}
+
+/// Every pixel of the main view inside the disc of a sphere of `radius` at the origin.
+fn disc_pixels(camera: &Transform, radius: f32) -> Vec<(u32, u32)> {
+    let mut pixels = Vec::new();
+    for y in 0..VIEW {
+        for x in 0..VIEW {
+            let ray = pixel_ray(camera, x, y, VIEW);
+            // Inset by 2 % of the radius: silhouette pixels blend with the sky.
+            if hit_sphere(camera.translation, ray, Vec3::ZERO, radius * 0.98).is_some() {
+                pixels.push((x, y));
+            }
+        }
+    }
+    pixels
+}
+
+/// `AutoResolution`: a mirror sphere's probe takes the predicted size as the camera comes near
+/// and goes away (π·D/8 rounded up to a power of two, D the projected extent of its box), and
+/// through each change, under a budget of one face per frame, the sphere never shows a black
+/// pixel: the old cubemap stays bound until the new one is captured.
+#[test]
+fn auto_resolution_follows_screen_size_without_flashing_black() {
+    let mut r = renderer();
+    r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 1, ..default() });
+    let sphere = mesh(&mut r, sphere(0.5));
+    // Looked up by direction: a searched lookup takes the sky where a texel holds no distance,
+    // which would hide a black face in this scene.
+    let material = refractive(&mut r, centre_lookup(RefractiveMaterial::mirror()));
+    let probe = r
+        .world_mut()
+        .spawn((
+            sphere,
+            material,
+            ReflectionProbe { resolution: 16, ..default() },
+            AutoResolution { min: 4, max: 64 },
+            Transform::IDENTITY,
+        ))
+        .id();
+    // The box's front face is d − 0.5 away and 1 wide: D = 1 / ((d − 0.5) · tan(fov/2)) · VIEW/2.
+    let predict = |d: f32| {
+        let extent = 1.0 / ((d - 0.5) * (FOV / 2.0).tan()) * VIEW as f32 / 2.0;
+        ((extent * core::f32::consts::PI / 8.0).ceil() as u32).next_power_of_two().clamp(4, 64)
+    };
+    let (far, near_) = (10.0, 1.6);
+    assert_eq!((predict(far), predict(near_)), (8, 64), "the scene spans the range");
+    let mut camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, far), Vec3::ZERO);
+    r.settle(20);
+    r.step(12);
+    let resolution = |r: &HeadlessRenderer| r.world().get::<ProbeCubemap>(probe).unwrap().resolution;
+    assert_eq!(resolution(&r), predict(far), "far away");
+
+    for d in [near_, far] {
+        camera.translation = Vec3::new(0.0, 0.0, d);
+        let mut q =
+            r.world_mut().query_filtered::<&mut Transform, (With<Camera3d>, Without<ProbeFaceCamera>)>();
+        for mut t in q.iter_mut(r.world_mut()) {
+            *t = camera;
+        }
+        let pixels = disc_pixels(&camera, 0.5);
+        let mut changed_at = None;
+        for frame in 0..14 {
+            r.step(1);
+            let image = r.read_main_view().unwrap();
+            let black = pixels.iter().filter(|&&(x, y)| rgb(image.get(x, y)).max_element() < 0.02).count();
+            assert_eq!(black, 0, "d = {d}, frame {frame}: {black} of {} sphere pixels black", pixels.len());
+            for &(x, y) in pixels.iter().step_by(7) {
+                let got = rgb(image.get(x, y));
+                assert!(
+                    near(got, SKY, 0.05),
+                    "d = {d}, frame {frame}, pixel ({x}, {y}): {got} is not the sky"
+                );
+            }
+            if changed_at.is_none() && resolution(&r) == predict(d) {
+                changed_at = Some(frame);
+            }
+        }
+        assert!(changed_at.is_some(), "d = {d}: resolution {} instead of {}", resolution(&r), predict(d));
+        assert!(changed_at.unwrap() >= 2, "d = {d}: the new cubemap waited for its faces");
+    }
 }

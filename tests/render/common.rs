@@ -22,6 +22,13 @@ pub fn renderer() -> HeadlessRenderer {
     r
 }
 
+/// Renders every due face every frame (`CaptureBudget::UNLIMITED`): for tests that count
+/// bounces or captures per frame. The default budget (6 faces) spreads the faces of more than
+/// one probe over frames; the scheduler's own tests (`budget.rs`) cover that.
+pub fn every_face_every_frame(r: &mut HeadlessRenderer) {
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+}
+
 /// An unlit material showing exactly `color` (linear).
 pub fn unlit(r: &mut HeadlessRenderer, color: Vec3) -> MeshMaterial3d<StandardMaterial> {
     let m = StandardMaterial {

@@ -108,6 +108,7 @@ pub fn counts(r: &mut HeadlessRenderer) -> [usize; 4] {
 #[test]
 fn static_scene_keeps_memory_flat() {
     let mut r = renderer();
+    every_face_every_frame(&mut r);
     let prepared = Preparations::install(&mut r);
     spawn_box(&mut r, Vec3::new(0.0, -1.5, 0.0), 2.0, Vec3::new(0.8, 0.3, 0.1));
     let sphere = mesh(&mut r, sphere(0.5));

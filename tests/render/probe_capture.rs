@@ -141,6 +141,7 @@ fn every_face_has_bevy_orientation() {
 #[test]
 fn probe_excludes_its_own_meshes() {
     let mut r = renderer();
+    every_face_every_frame(&mut r);
     let green = Vec3::new(0.0, 1.0, 0.0);
     spawn_box(&mut r, Vec3::new(5.0, 0.0, 0.0), 2.0, green);
     let own = spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, RED);
@@ -192,6 +193,7 @@ fn moved_probe_captures_from_new_position() {
 /// mirror fills the whole face looking at it, so every bounce stays on the mirrors.
 pub fn facing_mirrors(swap: bool) -> (bevy_prism::headless::HeadlessRenderer, [Entity; 2]) {
     let mut r = renderer();
+    every_face_every_frame(&mut r);
     let mut ids = [Entity::PLACEHOLDER; 2];
     let order: [usize; 2] = if swap { [1, 0] } else { [0, 1] };
     for i in order {
@@ -417,6 +419,7 @@ fn captures_draw_simplified_materials() {
     use bevy_prism::probe::ProbeFaceCamera;
     for shading in [CaptureShading::Simplified, CaptureShading::Full] {
         let mut r = renderer();
+        every_face_every_frame(&mut r);
         r.world_mut().insert_resource(shading);
         let ball = mesh(&mut r, sphere(0.5));
         let glass =
@@ -485,4 +488,58 @@ fn captures_draw_simplified_materials() {
             }
         }
     }
+}
+
+/// `shadows: false` keeps a shadowed directional light's shadows out of a probe's captures:
+/// under a blocker, a matte floor lit straight from above shows Lambert's `albedo · E / π` to
+/// a probe without capture shadows and nothing (no ambient light) to one with them, while
+/// both see the same lit floor away from the blocker.
+#[test]
+fn capture_shadows_can_be_turned_off() {
+    use bevy::camera::Exposure;
+    let mut r = renderer();
+    let albedo = Vec3::new(0.8, 0.5, 0.25);
+    let floor = mesh(&mut r, Cuboid::new(20.0, 0.1, 20.0));
+    let matte = r.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+        base_color: Color::linear_rgb(albedo.x, albedo.y, albedo.z),
+        perceptual_roughness: 1.0,
+        metallic: 0.0,
+        reflectance: 0.0,
+        ..default()
+    });
+    r.world_mut().spawn((floor, MeshMaterial3d(matte), Transform::from_xyz(0.0, -0.05, 0.0)));
+    spawn_box(&mut r, Vec3::new(0.0, 1.5, 0.0), 1.0, Vec3::ONE);
+    let illuminance = 1000.0 * core::f32::consts::PI;
+    r.world_mut().spawn((
+        DirectionalLight { illuminance, shadow_maps_enabled: true, ..default() },
+        Transform::IDENTITY.looking_to(Vec3::NEG_Y, Vec3::Z),
+    ));
+    let probe = |r: &mut bevy_prism::headless::HeadlessRenderer, shadows, z| {
+        r.world_mut()
+            .spawn((
+                ReflectionProbe { resolution: 32, shadows, ..default() },
+                Transform::from_xyz(0.0, 0.5, z),
+            ))
+            .id()
+    };
+    let (shadowed, shadowless) = (probe(&mut r, true, 0.0), probe(&mut r, false, 0.05));
+    spawn_camera(&mut r, Vec3::new(0.0, 3.0, 6.0), Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(3);
+    let lit = albedo * illuminance / core::f32::consts::PI * Exposure::default().exposure();
+    // Straight down (face −Y, centre): the floor under the blocker.
+    let below = |r: &mut bevy_prism::headless::HeadlessRenderer, p| {
+        rgb(r.read_probe_face(p, 3).unwrap().mean_uv(0.45, 0.45, 0.55, 0.55))
+    };
+    // Down and out along +X, 2 m away: lit floor, the same for both (Burley's diffuse, not
+    // Lambert's, at 76° from the normal).
+    let aside = |r: &mut bevy_prism::headless::HeadlessRenderer, p| {
+        let (face, u, v) = face_uv(Vec3::new(2.0, -0.5, 0.0).normalize());
+        rgb(r.read_probe_face(p, face).unwrap().mean_uv(u - 0.02, v - 0.02, u + 0.02, v + 0.02))
+    };
+    let (a, b) = (below(&mut r, shadowed), below(&mut r, shadowless));
+    assert!(a.max_element() < 0.01, "with capture shadows the floor under the blocker is dark: {a}");
+    assert!(near(b, lit, 0.02), "without them it is lit: {b}, Lambert predicts {lit}");
+    let (a, b) = (aside(&mut r, shadowed), aside(&mut r, shadowless));
+    assert!(near(a, b, 0.01) && a.max_element() > 0.5 * lit.max_element(), "lit floor aside: {a} and {b}");
 }

@@ -62,6 +62,7 @@ fn despawned_probes_free_views_and_images() {
 #[test]
 fn bad_probes_do_not_break_the_scene() {
     let mut r = renderer();
+    every_face_every_frame(&mut r);
     let red = Vec3::new(1.0, 0.0, 0.0);
     spawn_box(&mut r, Vec3::new(3.0, 0.0, 0.0), 1.0, red);
     let spawn =

@@ -8,7 +8,11 @@
 //!   that sample the probe, per face by the directions their pixels look up, through the
 //!   cameras and through other probes' captures); a face no view samples is not rendered;
 //! - the [`CaptureBudget`] caps faces and texels per frame; the due faces with the highest
-//!   priority (lateness times demand, `schedule`) render, and no face starves.
+//!   priority (lateness times demand, `schedule`) render, and no face starves;
+//! - a probe with [`AutoResolution`](super::AutoResolution) gets the face size its samplers'
+//!   screen size asks for (`resolution`), which `capture` applies in the next frame; a probe
+//!   rebuilt at a new size keeps its old [`ProbeCubemap`] until the new cubemap holds every
+//!   face it needs.
 //!
 //! The render-world copy moves only the faces whose cameras rendered, so whatever the budget
 //! picks, captures read the cubemaps of frame *t − 1* and main views those of frame *t*.
@@ -21,6 +25,7 @@
 
 mod changes;
 mod demand;
+mod resolution;
 mod schedule;
 
 use bevy::camera::primitives::Aabb;
@@ -28,7 +33,7 @@ use bevy::camera::visibility::RenderLayers;
 use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 
-use super::{ProbeCapture, ProbeFaceCamera, ProbeSystems, ReflectionProbe};
+use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, ReflectionProbe};
 pub use changes::RecaptureProbes;
 pub use demand::{BOUNCE_SHARE, EDGE_MARGIN, ProbeSampler};
 pub use schedule::DEMAND_GAIN;
@@ -79,7 +84,8 @@ pub enum ProbeUpdate {
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Reflect)]
 #[reflect(Resource, Default, Debug, Clone)]
 pub struct CaptureBudget {
-    /// Faces rendered per frame at most (default 24: four probes every frame).
+    /// Faces rendered per frame at most (default 6: one probe's cubemap per frame; a scene of
+    /// one probe keeps it at full rate, more probes share the six faces by priority).
     pub faces_per_frame: u32,
     /// Texels (face resolution squared, summed) rendered per frame at most (default
     /// 6 · 512²: one 512² probe every frame).
@@ -97,7 +103,7 @@ impl CaptureBudget {
 
 impl Default for CaptureBudget {
     fn default() -> Self {
-        Self { faces_per_frame: 24, texels_per_frame: 6 * 512 * 512, bounces: 3 }
+        Self { faces_per_frame: 6, texels_per_frame: 6 * 512 * 512, bounces: 3 }
     }
 }
 
@@ -172,7 +178,7 @@ pub(super) fn plugin(app: &mut App) {
         .register_type::<ProbeSampler>()
         .add_message::<ProbeReady>()
         .add_message::<RecaptureProbes>()
-        .add_systems(PostUpdate, update_faces.in_set(ProbeSystems::Update));
+        .add_systems(PostUpdate, (update_faces, resolution::choose_resolutions).in_set(ProbeSystems::Update));
 }
 
 /// A sphere around the local box (`centre`, half extents `half`) under `transform`:
@@ -221,8 +227,14 @@ fn mode(entity: Entity, probe: &Ref<ReflectionProbe>) -> ProbeUpdate {
     }
 }
 
-type ProbeItem<'a> =
-    (Entity, Ref<'a, ReflectionProbe>, &'a ProbeCapture, &'a GlobalTransform, &'a mut ProbeSchedule);
+type ProbeItem<'a> = (
+    Entity,
+    Ref<'a, ReflectionProbe>,
+    &'a ProbeCapture,
+    &'a GlobalTransform,
+    &'a mut ProbeSchedule,
+    &'a mut ProbeCubemap,
+);
 type SamplerItem<'a> = (
     &'a ProbeSampler,
     &'a GlobalTransform,
@@ -255,7 +267,7 @@ fn update_faces(
     // Where each probe is and what it sees.
     let places: HashMap<Entity, (Vec3, f32, RenderLayers)> = probes
         .iter()
-        .map(|(e, _, capture, t, _)| {
+        .map(|(e, _, capture, t, ..)| {
             let layers = face_cameras.get(capture.cameras[0]).map(|(_, l)| l.clone()).unwrap_or_default();
             (e, (t.translation(), capture.settings.far, layers))
         })
@@ -328,7 +340,9 @@ fn update_faces(
     let mut keys = Vec::new();
     let mut next = ProbeStats::default();
     for &(entity, _) in &order {
-        let Ok((entity, probe, capture, _, mut state)) = probes.get_mut(entity) else { continue };
+        let Ok((entity, probe, capture, _, mut state, mut cubemap)) = probes.get_mut(entity) else {
+            continue;
+        };
         next.probes += 1;
         next.texture_bytes += capture.texture_bytes();
         let state = state.bypass_change_detection();
@@ -337,6 +351,16 @@ fn update_faces(
         }
         for age in state.age.iter_mut().flatten() {
             *age = age.saturating_add(1);
+        }
+        // A rebuilt probe's new cubemap is bound once every face it needs was captured in an
+        // earlier frame (so no view, captures included, ever reads a face not yet rendered).
+        if cubemap.image != capture.cube {
+            if (0..6).all(|f| !state.needed(f) || state.age[f].is_some_and(|a| a >= 1)) {
+                *cubemap =
+                    ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
+            } else {
+                next.texture_bytes += (cubemap.resolution as u64).pow(2) * 8 * 6;
+            }
         }
         state.rendering = [false; 6];
         state.demand = sampled.contains(&entity).then(|| demand.get(&entity).copied().unwrap_or([0.0; 6]));
@@ -379,7 +403,7 @@ fn update_faces(
     // Apply the pick.
     for &i in &picked {
         let (entity, face, mode) = keys[i];
-        let Ok((.., mut state)) = probes.get_mut(entity) else { continue };
+        let Ok((_, _, _, _, mut state, _)) = probes.get_mut(entity) else { continue };
         let state = state.bypass_change_detection();
         // An interval probe's first capture sets its phase, so probes spawned together
         // spread over the interval.
@@ -393,7 +417,7 @@ fn update_faces(
         next.faces_rendered += 1;
         next.texels_rendered += due[i].texels;
     }
-    for (entity, probe, capture, _, mut state) in &mut probes {
+    for (entity, probe, capture, _, mut state, _) in &mut probes {
         if probe.update == ProbeUpdate::Once
             && !state.ready
             && state.captures.iter().all(|&c| c >= budget.bounces)

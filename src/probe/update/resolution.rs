@@ -1,0 +1,187 @@
+//! Resolution from screen size: the face size an [`AutoResolution`] probe wants.
+//!
+//! A cube face should hold about as much detail as the screen shows of it. The objects that
+//! sample a probe ([`ProbeSampler`]) are measured by their bounding boxes projected to the
+//! screen; the largest on-screen extent `D` (pixels, the wider of the box's projected width
+//! and height) over the active non-capture cameras sets the size `π·D/8`, rounded up to a
+//! power of two: at the centre of a mirror sphere of diameter `D`, the reflected direction
+//! turns `2 · 2/D` radians per pixel and a face spans `π/2` radians, so that size is one
+//! texel per pixel there (the rim, compressed, gets more). Flat mirrors magnify more than
+//! spheres and refraction magnifies by the lens; `max` caps them.
+//!
+//! Sizes grow at once and shrink only when `π·D/8` is below `SHRINK` of the current size
+//! (hysteresis), so an object near a threshold does not rebuild its probe every frame. The
+//! chosen size goes into [`WantedResolution`]; `capture` builds the new views in the next
+//! frame and keeps the old cubemap bound until the new one is captured.
+
+use bevy::camera::primitives::Aabb;
+use bevy::prelude::*;
+
+use super::super::{AutoResolution, ProbeCapture, ProbeFaceCamera, WantedResolution};
+use super::ProbeSampler;
+
+/// A probe shrinks only when its ideal size is below this fraction of its current size.
+pub(super) const SHRINK: f32 = 0.4;
+
+/// The size for on-screen diameter `diameter` (pixels), given the current size and the range.
+pub(super) fn size(current: u32, diameter: f32, (min, max): (u32, u32)) -> u32 {
+    let ideal = diameter * core::f32::consts::PI / 8.0;
+    let wanted = if ideal.is_finite() {
+        (ideal.ceil().max(1.0) as u32).checked_next_power_of_two().unwrap_or(max).clamp(min, max)
+    } else {
+        max
+    };
+    let current = current.clamp(min, max);
+    if wanted > current || ideal < SHRINK * current as f32 { wanted } else { current }
+}
+
+/// A perspective view, for projecting boxes.
+pub(super) struct View {
+    transform: GlobalTransform,
+    /// Tangent of half the vertical field of view, and the aspect ratio.
+    tan_y: f32,
+    aspect: f32,
+    /// Viewport height in pixels.
+    height: f32,
+}
+
+impl View {
+    pub fn new(transform: GlobalTransform, fov: f32, aspect: f32, height: f32) -> Self {
+        Self { transform, tan_y: (fov * 0.5).tan(), aspect, height }
+    }
+
+    /// On-screen extent in pixels (the wider of width and height) of a world-space box given
+    /// by its corners: infinite when a corner is at or behind the eye plane (the eye may be
+    /// inside), 0 when the box is off screen.
+    pub fn extent(&self, corners: &[Vec3; 8]) -> f32 {
+        let eye = self.transform.translation();
+        let (forward, right, up) = (*self.transform.forward(), *self.transform.right(), *self.transform.up());
+        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        for c in corners {
+            let d = *c - eye;
+            let z = d.dot(forward);
+            if z <= 1e-4 {
+                return f32::INFINITY;
+            }
+            let s = Vec2::new(d.dot(right), d.dot(up)) / (z * self.tan_y);
+            (lo, hi) = (lo.min(s), hi.max(s));
+        }
+        if lo.x > self.aspect || hi.x < -self.aspect || lo.y > 1.0 || hi.y < -1.0 {
+            return 0.0;
+        }
+        (hi - lo).max_element() * self.height * 0.5
+    }
+}
+
+/// The eight corners of a local box (`centre`, half extents `half`) under `transform`.
+fn corners(transform: &GlobalTransform, centre: Vec3, half: Vec3) -> [Vec3; 8] {
+    core::array::from_fn(|i| {
+        let sign = Vec3::new(
+            if i & 1 == 0 { -1.0 } else { 1.0 },
+            if i & 2 == 0 { -1.0 } else { 1.0 },
+            if i & 4 == 0 { -1.0 } else { 1.0 },
+        );
+        transform.transform_point(centre + sign * half)
+    })
+}
+
+type ViewItem<'a> = (&'a Camera, &'a GlobalTransform, &'a Projection);
+
+/// Writes each [`AutoResolution`] probe's size into its [`WantedResolution`] (when it differs).
+pub(super) fn choose_resolutions(
+    mut commands: Commands,
+    probes: Query<(Entity, Ref<AutoResolution>, &ProbeCapture, Option<&WantedResolution>)>,
+    samplers: Query<(&ProbeSampler, &GlobalTransform, Option<&Aabb>, &InheritedVisibility)>,
+    views: Query<ViewItem, (With<Camera3d>, Without<ProbeFaceCamera>)>,
+) {
+    if probes.is_empty() {
+        return;
+    }
+    let views: Vec<View> = views
+        .iter()
+        .filter(|(c, ..)| c.is_active)
+        .filter_map(|(camera, transform, projection)| {
+            let Projection::Perspective(p) = projection else { return None };
+            let size = camera.physical_viewport_size()?.as_vec2();
+            (size.y > 0.0).then(|| View::new(*transform, p.fov, size.x / size.y, size.y))
+        })
+        .collect();
+    for (entity, auto, capture, wanted) in &probes {
+        if auto.is_changed() && (auto.min > auto.max || auto.min == 0) {
+            let (min, max) = auto.range();
+            warn!(
+                "AutoResolution on {entity}: min {} and max {} are not an ascending range; using {min}..={max}",
+                auto.min, auto.max
+            );
+        }
+        let mut named = false;
+        let largest = samplers
+            .iter()
+            .filter(|(s, ..)| s.probe == entity)
+            .inspect(|_| named = true)
+            .filter(|(.., visible)| visible.get())
+            .map(|(_, transform, aabb, _)| {
+                let (centre, half) = aabb
+                    .map_or((Vec3::ZERO, Vec3::ONE), |a| (Vec3::from(a.center), Vec3::from(a.half_extents)));
+                let corners = corners(transform, centre, half);
+                views.iter().map(|v| v.extent(&corners)).fold(0.0, f32::max)
+            })
+            .fold(0.0, f32::max);
+        if !named {
+            // Nothing says how the probe is seen: keep its own resolution (clamped).
+            if wanted.is_some() {
+                commands.entity(entity).remove::<WantedResolution>();
+            }
+            continue;
+        }
+        let current = wanted.map_or(capture.settings.resolution, |w| w.0);
+        let new = WantedResolution(size(current, largest, auto.range()));
+        if wanted != Some(&new) {
+            commands.entity(entity).insert(new);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_follow_the_diameter_with_hysteresis() {
+        let r = (32, 256);
+        // π·D/8: D = 100 px → 39.3 → 64.
+        assert_eq!(size(32, 100.0, r), 64);
+        // Growing is immediate, and capped.
+        assert_eq!(size(64, 300.0, r), 128);
+        assert_eq!(size(64, 10_000.0, r), 256);
+        assert_eq!(size(64, f32::INFINITY, r), 256);
+        // 128 stays until π·D/8 < 0.4 · 128 = 51.2 (D < 130.4), then goes to 64.
+        assert_eq!(size(128, 140.0, r), 128);
+        assert_eq!(size(128, 120.0, r), 64);
+        // Nothing on screen: the minimum.
+        assert_eq!(size(128, 0.0, r), 32);
+    }
+
+    #[test]
+    fn ranges_are_powers_of_two_and_ascending() {
+        let range = |min, max| AutoResolution { min, max }.range();
+        assert_eq!(range(20, 300), (32, 256));
+        assert_eq!(range(256, 32), (32, 256));
+        assert_eq!(range(0, 0), (1, 1));
+        assert_eq!(range(200, 130), (128, 128));
+    }
+
+    #[test]
+    fn extents_are_projected_box_sizes() {
+        let at =
+            |z: f32| GlobalTransform::from(Transform::from_xyz(0.0, 0.0, z).looking_at(Vec3::ZERO, Vec3::Y));
+        let view = |z| View::new(at(z), core::f32::consts::FRAC_PI_2, 1.0, 200.0);
+        let unit = |x: f32| corners(&GlobalTransform::from_xyz(x, 0.0, 0.0), Vec3::ZERO, Vec3::ONE);
+        // A cube of side 2 whose front face is 9 away, under a 90° field of view, 200 px high:
+        // the front face spans 2/9 of the half-height tangent range on each side.
+        let d = view(10.0).extent(&unit(0.0));
+        assert!((d - 2.0 / 9.0 * 100.0).abs() < 1e-3, "{d}");
+        assert!(view(0.5).extent(&unit(0.0)).is_infinite(), "eye inside");
+        assert_eq!(view(10.0).extent(&unit(30.0)), 0.0, "off screen");
+    }
+}
