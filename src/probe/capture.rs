@@ -140,13 +140,20 @@ fn sync_probe_settings(
     mut cameras: Query<(&mut Projection, &mut RenderLayers, &mut CaptureDistance), With<ProbeFaceCamera>>,
     mut images: ResMut<Assets<Image>>,
     device: Option<Res<RenderDevice>>,
+    mut removed_auto: RemovedComponents<AutoResolution>,
+    mut removed_wanted: RemovedComponents<WantedResolution>,
+    mut resized: Local<EntityHashSet>,
 ) {
     let max = device.map_or(2048, |d| d.limits().max_texture_dimension_2d);
+    // A size that stops being automatic, or stops being wanted, goes back to the probe's own.
+    resized.clear();
+    resized.extend(removed_auto.read().chain(removed_wanted.read()));
     for (entity, probe, layers, capture, rejected, auto, wanted) in &probes {
         let layers_changed = layers.as_ref().is_some_and(|l| l.is_changed());
         let size_changed = auto.as_ref().is_some_and(|a| a.is_changed())
             || wanted.as_ref().is_some_and(|w| w.is_changed())
-            || (auto.is_none() && wanted.is_some());
+            || (auto.is_none() && wanted.is_some())
+            || resized.contains(&entity);
         if (capture.is_some() || rejected) && !probe.is_changed() && !layers_changed && !size_changed {
             continue;
         }

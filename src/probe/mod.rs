@@ -129,11 +129,15 @@ impl Default for ReflectionProbe {
 /// extent, in pixels, of the bounding box of an object that samples the probe
 /// ([`ProbeSampler`]), over all active non-capture cameras: the centre of a mirror sphere of that diameter then shows
 /// about one cube texel per pixel (its reflected direction turns 4/D radians per pixel there,
-/// a face spans π/2 radians), the rest of it more. An object no camera sees gets `min`, a
-/// camera inside one gets `max`; a probe that no `ProbeSampler` names keeps its own
-/// resolution (clamped). The size grows as soon as it is needed and shrinks only
-/// when `π·D/8` falls below 0.4 of the current size, so objects near a threshold do not
-/// flip between sizes; a change never flashes black (see the module docs).
+/// a face spans π/2 radians), the rest of it more. Boxes are clipped just in front of the eye
+/// and to the viewport, so an object around the camera counts as filling the view; an object
+/// no camera sees gets `min`; a probe that no `ProbeSampler` names keeps its own resolution
+/// (clamped), and so does every probe while no active perspective camera can measure it.
+/// The size grows as soon as it is needed and shrinks only when `π·D/8` falls below 0.4 of
+/// the current size, so objects near a threshold do not flip between sizes; a change never
+/// flashes black (see the module docs). `Paused` probes and converged `Once` probes keep
+/// their size; the size never exceeds what fits one face in
+/// [`CaptureBudget::texels_per_frame`] (a larger face would never render).
 ///
 /// ```
 /// # use bevy::prelude::*;
@@ -148,8 +152,9 @@ impl Default for ReflectionProbe {
 /// }
 /// ```
 ///
-/// `min` and `max` are rounded to powers of two (`min` up, `max` down, within the adapter's
-/// limit); `min` 0 counts as 1, and `min > max` swaps them, with a warning naming the entity.
+/// `min` and `max` are rounded to powers of two (`min` up, `max` down; a size above the
+/// adapter's limit is clamped to it, as for [`ReflectionProbe::resolution`]); `min` 0 counts
+/// as 1, and `min > max` swaps them, with a warning naming the entity.
 #[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
 #[reflect(Component, Default, Debug, Clone)]
 pub struct AutoResolution {
@@ -218,7 +223,8 @@ pub enum ProbeBackground {
 pub struct ProbeCubemap {
     /// The cubemap image.
     pub image: Handle<Image>,
-    /// Its face size in texels (the validated [`ReflectionProbe::resolution`]).
+    /// Its face size in texels (the validated [`ReflectionProbe::resolution`], or the size
+    /// [`AutoResolution`] chose; while a new size is being captured, the old one's).
     pub resolution: u32,
 }
 

@@ -255,6 +255,7 @@ fn bad_budget_and_interval_fall_back() {
         ))
         .id();
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+    r.step(1); // the views are built; they render from the next frame
     for _ in 0..12 {
         r.step(1);
         assert_eq!(stats(&r).faces_rendered, 1);
@@ -285,8 +286,15 @@ fn budgeted_churn_returns_to_baseline() {
     for i in 0..10 {
         cycle(&mut r, i);
     }
-    r.step(2);
-    let (gpu, before) = (GpuObjectCounts::of(&r), counts(&mut r));
+    // GPU objects are counted with every face rendering: per-view buffers follow which views
+    // were active last, which the budget otherwise varies.
+    let snapshot = |r: &mut HeadlessRenderer| {
+        r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+        r.step(2);
+        r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 4, ..default() });
+        (GpuObjectCounts::of(r), counts(r))
+    };
+    let (gpu, before) = snapshot(&mut r);
     let mut samples = Vec::new();
     for i in 0..1000 {
         cycle(&mut r, i);
@@ -295,13 +303,11 @@ fn budgeted_churn_returns_to_baseline() {
             samples.push(resident_bytes());
         }
     }
-    r.step(2);
     let growth = slope(&samples) / 10.0;
     assert!(r.exit_requested().is_none());
     assert!(growth <= MAX_GROWTH, "resident memory grows {:.1} kB per cycle", growth / 1e3);
-    assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
-    // Per-view buffers follow which capture views the budget turned on last: none may grow.
-    let after = GpuObjectCounts::of(&r);
+    let (after, counted) = snapshot(&mut r);
+    assert_eq!(counted, before, "views, images, materials or GPU images left behind");
     let pairs = [
         (after.buffers, gpu.buffers),
         (after.textures, gpu.textures),
@@ -425,8 +431,9 @@ fn disc_pixels(camera: &Transform, radius: f32) -> Vec<(u32, u32)> {
 
 /// `AutoResolution`: a mirror sphere's probe takes the predicted size as the camera comes near
 /// and goes away (π·D/8 rounded up to a power of two, D the projected extent of its box), and
-/// through each change, under a budget of one face per frame, the sphere never shows a black
-/// pixel: the old cubemap stays bound until the new one is captured.
+/// through each change, under a budget of one face per frame shared with a second probe, the
+/// sphere never shows a black pixel: the old cubemap stays bound until the new one holds
+/// every face it needs.
 #[test]
 fn auto_resolution_follows_screen_size_without_flashing_black() {
     let mut r = renderer();
@@ -445,6 +452,15 @@ fn auto_resolution_follows_screen_size_without_flashing_black() {
             Transform::IDENTITY,
         ))
         .id();
+    // A second probe, in view from afar only, competing for the one face per frame.
+    let other = mesh(&mut r, crate::common::sphere(0.3));
+    let other_material = refractive(&mut r, centre_lookup(RefractiveMaterial::mirror()));
+    r.world_mut().spawn((
+        other,
+        other_material,
+        ReflectionProbe { resolution: 8, ..default() },
+        Transform::from_xyz(2.5, 0.0, 0.0),
+    ));
     // The box's front face is d − 0.5 away and 1 wide: D = 1 / ((d − 0.5) · tan(fov/2)) · VIEW/2.
     let predict = |d: f32| {
         let extent = 1.0 / ((d - 0.5) * (FOV / 2.0).tan()) * VIEW as f32 / 2.0;
@@ -454,7 +470,7 @@ fn auto_resolution_follows_screen_size_without_flashing_black() {
     assert_eq!((predict(far), predict(near_)), (8, 64), "the scene spans the range");
     let mut camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, far), Vec3::ZERO);
     r.settle(20);
-    r.step(12);
+    r.step(24);
     let resolution = |r: &HeadlessRenderer| r.world().get::<ProbeCubemap>(probe).unwrap().resolution;
     assert_eq!(resolution(&r), predict(far), "far away");
 
@@ -467,7 +483,7 @@ fn auto_resolution_follows_screen_size_without_flashing_black() {
         }
         let pixels = disc_pixels(&camera, 0.5);
         let mut changed_at = None;
-        for frame in 0..14 {
+        for frame in 0..16 {
             r.step(1);
             let image = r.read_main_view().unwrap();
             let black = pixels.iter().filter(|&&(x, y)| rgb(image.get(x, y)).max_element() < 0.02).count();
@@ -484,6 +500,11 @@ fn auto_resolution_follows_screen_size_without_flashing_black() {
             }
         }
         assert!(changed_at.is_some(), "d = {d}: resolution {} instead of {}", resolution(&r), predict(d));
-        assert!(changed_at.unwrap() >= 2, "d = {d}: the new cubemap waited for its faces");
+        // One frame to build the views, then at least one frame per needed face.
+        let needed = (0..6).filter(|&f| schedule(&r, probe).needed(f)).count() as u32;
+        assert!(
+            changed_at.unwrap() > needed,
+            "d = {d}: bound at frame {changed_at:?}, {needed} faces needed"
+        );
     }
 }

@@ -85,9 +85,10 @@ pub fn churn_cycle(
             Transform::from_xyz(0.0, 0.0, (i % 3) as f32 * 0.1),
         ))
         .id();
-    r.step(1);
+    // Views render from the frame after they are built: each set renders once.
+    r.step(2);
     r.world_mut().get_mut::<ReflectionProbe>(e).unwrap().resolution = 8 << (i % 2);
-    r.step(1);
+    r.step(2);
     r.world_mut().despawn(e);
     r.step(1);
 }
@@ -161,9 +162,11 @@ fn static_scene_keeps_memory_flat() {
     assert_eq!(modified, 0, "material asset events in a static scene");
 }
 
-/// 100 cycles of spawning a mirror sphere with a probe, changing its resolution and
-/// despawning it leave capture views, images, materials, GPU images and GPU objects at their
-/// baseline, and resident memory flat.
+/// 100 cycles of spawning a mirror sphere with a probe, letting its views render, changing its
+/// resolution (new views, which render too) and despawning it leave capture views, images,
+/// materials, GPU images and GPU objects at their baseline, and resident memory flat. Without
+/// `probe::render::stale_views` resident memory grew 23.5 kB per cycle here (Bevy's per-view
+/// caches of the 12 dead views).
 #[test]
 fn probe_object_churn_returns_to_baseline() {
     let mut r = renderer();

@@ -41,7 +41,7 @@ fn despawned_probes_free_views_and_images() {
                     .id()
             })
             .collect();
-        r.step(1);
+        r.step(2); // built in the first frame, rendering from the second
         assert_eq!(live_views(&mut r), 20 * 6);
         assert_eq!(r.world().resource::<ProbeStats>().faces_rendered, 20 * 6);
         for p in probes {

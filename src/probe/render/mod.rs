@@ -3,10 +3,12 @@
 //! - `distance`: the distance pass, which writes each face texel's distance from the probe
 //!   centre into its alpha channel;
 //! - `copy`: the face-to-cubemap copy, placed so that multi-bounce reflections are
-//!   deterministic.
+//!   deterministic;
+//! - `stale_views`: drops Bevy's per-view caches of capture views that are gone.
 
 mod copy;
 mod distance;
+mod stale_views;
 
 use bevy::prelude::*;
 use bevy::render::extract_component::ExtractComponentPlugin;
@@ -19,5 +21,6 @@ pub(super) fn plugin(app: &mut App) {
         ExtractComponentPlugin::<CaptureDistance>::default(),
         distance::plugin,
         copy::plugin,
+        stale_views::plugin,
     ));
 }

@@ -346,12 +346,17 @@ fn update_faces(
         next.probes += 1;
         next.texture_bytes += capture.texture_bytes();
         let state = state.bypass_change_detection();
-        if state.cameras != Some(capture.cameras) {
+        // Views built this frame render nothing yet: their images reach the GPU next frame
+        // (the copy skips them), so none of their faces is picked or counted.
+        let built = state.cameras != Some(capture.cameras);
+        if built {
             *state = ProbeSchedule { cameras: Some(capture.cameras), ..default() };
         }
         for age in state.age.iter_mut().flatten() {
             *age = age.saturating_add(1);
         }
+        state.rendering = [false; 6];
+        state.demand = sampled.contains(&entity).then(|| demand.get(&entity).copied().unwrap_or([0.0; 6]));
         // A rebuilt probe's new cubemap is bound once every face it needs was captured in an
         // earlier frame (so no view, captures included, ever reads a face not yet rendered).
         if cubemap.image != capture.cube {
@@ -362,8 +367,6 @@ fn update_faces(
                 next.texture_bytes += (cubemap.resolution as u64).pow(2) * 8 * 6;
             }
         }
-        state.rendering = [false; 6];
-        state.demand = sampled.contains(&entity).then(|| demand.get(&entity).copied().unwrap_or([0.0; 6]));
         let mode = mode(entity, &probe);
         if mode == ProbeUpdate::OnChange && seen.contains(&entity) {
             let owed = if linked(entity) { budget.bounces } else { 1 };
@@ -376,6 +379,7 @@ fn update_faces(
             let needed = state.needed(face);
             let fresh = state.age[face].is_none();
             let is_due = capture.transform_ok
+                && !built
                 && match mode {
                     ProbeUpdate::EveryFrame => needed,
                     ProbeUpdate::Interval(n) => needed && state.age[face].is_none_or(|a| a >= n),

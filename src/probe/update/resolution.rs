@@ -17,8 +17,8 @@
 use bevy::camera::primitives::Aabb;
 use bevy::prelude::*;
 
-use super::super::{AutoResolution, ProbeCapture, ProbeFaceCamera, WantedResolution};
-use super::ProbeSampler;
+use super::super::{AutoResolution, ProbeCapture, ProbeFaceCamera, ReflectionProbe, WantedResolution};
+use super::{CaptureBudget, ProbeSampler, ProbeSchedule, ProbeUpdate};
 
 /// A probe shrinks only when its ideal size is below this fraction of its current size.
 pub(super) const SHRINK: f32 = 0.4;
@@ -50,25 +50,41 @@ impl View {
         Self { transform, tan_y: (fov * 0.5).tan(), aspect, height }
     }
 
-    /// On-screen extent in pixels (the wider of width and height) of a world-space box given
-    /// by its corners: infinite when a corner is at or behind the eye plane (the eye may be
-    /// inside), 0 when the box is off screen.
+    /// On-screen extent in pixels (the wider of width and height, at most the viewport's) of
+    /// a world-space box given by its corners (in [`corners`] order). The box is clipped at a
+    /// plane just in front of the eye, so a box reaching behind the camera (a floor, or one
+    /// around the eye) counts by what is in front; 0 when nothing of it is on screen.
     pub fn extent(&self, corners: &[Vec3; 8]) -> f32 {
+        const NEAR: f32 = 1e-3;
         let eye = self.transform.translation();
         let (forward, right, up) = (*self.transform.forward(), *self.transform.right(), *self.transform.up());
+        let view: [Vec3; 8] = corners.map(|c| {
+            let d = c - eye;
+            Vec3::new(d.dot(right), d.dot(up), d.dot(forward))
+        });
         let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-        for c in corners {
-            let d = *c - eye;
-            let z = d.dot(forward);
-            if z <= 1e-4 {
-                return f32::INFINITY;
-            }
-            let s = Vec2::new(d.dot(right), d.dot(up)) / (z * self.tan_y);
+        let mut add = |p: Vec3| {
+            let s = p.truncate() / (p.z * self.tan_y);
             (lo, hi) = (lo.min(s), hi.max(s));
+        };
+        for (i, &p) in view.iter().enumerate() {
+            if p.z >= NEAR {
+                add(p);
+            }
+            // The box's edges join corners that differ in one bit; add where they cross the plane.
+            for bit in [1, 2, 4] {
+                let q = view[i ^ bit];
+                if i & bit == 0 && (p.z - NEAR) * (q.z - NEAR) < 0.0 {
+                    add(p.lerp(q, (NEAR - p.z) / (q.z - p.z)));
+                }
+            }
         }
-        if lo.x > self.aspect || hi.x < -self.aspect || lo.y > 1.0 || hi.y < -1.0 {
+        if !lo.x.is_finite() || lo.x > self.aspect || hi.x < -self.aspect || lo.y > 1.0 || hi.y < -1.0 {
             return 0.0;
         }
+        // Only what is on screen counts.
+        let screen = Vec2::new(self.aspect, 1.0);
+        let (lo, hi) = (lo.max(-screen), hi.min(screen));
         (hi - lo).max_element() * self.height * 0.5
     }
 }
@@ -87,16 +103,32 @@ fn corners(transform: &GlobalTransform, centre: Vec3, half: Vec3) -> [Vec3; 8] {
 
 type ViewItem<'a> = (&'a Camera, &'a GlobalTransform, &'a Projection);
 
+type AutoProbeItem<'a> = (
+    Entity,
+    Ref<'a, AutoResolution>,
+    &'a ReflectionProbe,
+    &'a ProbeSchedule,
+    &'a ProbeCapture,
+    Option<&'a WantedResolution>,
+);
+
 /// Writes each [`AutoResolution`] probe's size into its [`WantedResolution`] (when it differs).
+/// Paused probes and converged `Once` probes keep their size (a new size would need new
+/// captures), and so does every probe while no camera can measure it.
 pub(super) fn choose_resolutions(
     mut commands: Commands,
-    probes: Query<(Entity, Ref<AutoResolution>, &ProbeCapture, Option<&WantedResolution>)>,
+    probes: Query<AutoProbeItem>,
     samplers: Query<(&ProbeSampler, &GlobalTransform, Option<&Aabb>, &InheritedVisibility)>,
     views: Query<ViewItem, (With<Camera3d>, Without<ProbeFaceCamera>)>,
+    budget: Res<CaptureBudget>,
 ) {
     if probes.is_empty() {
         return;
     }
+    // A face larger than the texel budget would never render (0 means no limit, as in the
+    // scheduler).
+    let texels = if budget.texels_per_frame == 0 { u64::MAX } else { budget.texels_per_frame };
+    let fits = (1u32..=15).rev().map(|k| 1u32 << k).find(|&n| (n as u64).pow(2) <= texels).unwrap_or(1);
     let views: Vec<View> = views
         .iter()
         .filter(|(c, ..)| c.is_active)
@@ -106,13 +138,19 @@ pub(super) fn choose_resolutions(
             (size.y > 0.0).then(|| View::new(*transform, p.fov, size.x / size.y, size.y))
         })
         .collect();
-    for (entity, auto, capture, wanted) in &probes {
+    if views.is_empty() {
+        return;
+    }
+    for (entity, auto, probe, schedule, capture, wanted) in &probes {
         if auto.is_changed() && (auto.min > auto.max || auto.min == 0) {
             let (min, max) = auto.range();
             warn!(
                 "AutoResolution on {entity}: min {} and max {} are not an ascending range; using {min}..={max}",
                 auto.min, auto.max
             );
+        }
+        if probe.update == ProbeUpdate::Paused || (probe.update == ProbeUpdate::Once && schedule.ready) {
+            continue;
         }
         let mut named = false;
         let largest = samplers
@@ -135,7 +173,8 @@ pub(super) fn choose_resolutions(
             continue;
         }
         let current = wanted.map_or(capture.settings.resolution, |w| w.0);
-        let new = WantedResolution(size(current, largest, auto.range()));
+        let (min, max) = auto.range();
+        let new = WantedResolution(size(current, largest, (min.min(fits), max.min(fits))));
         if wanted != Some(&new) {
             commands.entity(entity).insert(new);
         }
@@ -181,7 +220,15 @@ mod tests {
         // the front face spans 2/9 of the half-height tangent range on each side.
         let d = view(10.0).extent(&unit(0.0));
         assert!((d - 2.0 / 9.0 * 100.0).abs() < 1e-3, "{d}");
-        assert!(view(0.5).extent(&unit(0.0)).is_infinite(), "eye inside");
+        assert_eq!(view(0.5).extent(&unit(0.0)), 200.0, "eye inside: the whole view");
         assert_eq!(view(10.0).extent(&unit(30.0)), 0.0, "off screen");
+        let away =
+            GlobalTransform::from(Transform::from_xyz(0.0, 0.0, 10.0).looking_at(Vec3::Z * 20.0, Vec3::Y));
+        let away = View::new(away, core::f32::consts::FRAC_PI_2, 1.0, 200.0);
+        assert_eq!(away.extent(&unit(0.0)), 0.0, "behind the eye");
+        // A long slab under the eye, reaching behind it: its part in front fills the lower half.
+        let slab = corners(&GlobalTransform::from_xyz(0.0, -1.0, 5.0), Vec3::ZERO, Vec3::new(1.0, 0.1, 20.0));
+        let d = view(10.0).extent(&slab);
+        assert!(d > 90.0 && d <= 200.0, "{d}");
     }
 }
