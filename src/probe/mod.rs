@@ -299,9 +299,14 @@ pub(crate) struct ProbeCapture {
 impl ProbeCapture {
     /// Bytes of GPU texture memory the probe's own images take (six faces and the cubemap).
     pub fn texture_bytes(&self) -> u64 {
-        let face = (self.settings.resolution as u64).pow(2) * 8;
-        face * 6 * 2
+        2 * cubemap_bytes(self.settings.resolution)
     }
+}
+
+/// Bytes of six `resolution`² faces in [`cubemap::FORMAT`](crate::cubemap::FORMAT) (8 bytes a
+/// texel): one cubemap, or one probe's six face images.
+pub(crate) fn cubemap_bytes(resolution: u32) -> u64 {
+    (resolution as u64).pow(2) * 8 * 6
 }
 
 /// On a capture camera: where its face image goes (extracted to the render world, where the

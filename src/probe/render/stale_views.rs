@@ -31,19 +31,13 @@ fn drop_stale_view_caches(
 ) {
     live.clear();
     live.extend(views.iter().map(|v| v.retained_view_entity));
-    if let Some(mut groups) = bin_unpacking
-        && groups.keys().any(|k| !live.contains(&k.view))
-    {
+    if let Some(mut groups) = bin_unpacking {
         groups.retain(|k, _| live.contains(&k.view));
     }
-    if let Some(mut keys) = view_keys
-        && keys.keys().any(|k| !live.contains(k))
-    {
+    if let Some(mut keys) = view_keys {
         keys.retain(|k, _| live.contains(k));
     }
-    if let Some(mut keys) = prepass_keys
-        && keys.keys().any(|k| !live.contains(k))
-    {
+    if let Some(mut keys) = prepass_keys {
         keys.retain(|k, _| live.contains(k));
     }
 }

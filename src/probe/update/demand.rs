@@ -183,8 +183,7 @@ impl Sampler {
         layers: RenderLayers,
     ) -> Self {
         let affine = transform.affine();
-        let (local_centre, local_half) =
-            aabb.map_or((Vec3::ZERO, Vec3::ONE), |a| (Vec3::from(a.center), Vec3::from(a.half_extents)));
+        let (local_centre, local_half) = super::local_box(aabb);
         let (centre, radius) = super::bounding_sphere(transform, local_centre, local_half);
         let m3 = affine.matrix3;
         // Areas and normals under the transform: n' ∝ M⁻ᵀ n, A' = A · |det M| · |M⁻ᵀ n|.

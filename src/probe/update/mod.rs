@@ -33,7 +33,7 @@ use bevy::camera::visibility::RenderLayers;
 use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 
-use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, ReflectionProbe};
+use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, ReflectionProbe, cubemap_bytes};
 pub use changes::RecaptureProbes;
 pub use demand::{BOUNCE_SHARE, EDGE_MARGIN, ProbeSampler};
 pub use schedule::DEMAND_GAIN;
@@ -179,6 +179,12 @@ pub(super) fn plugin(app: &mut App) {
         .add_message::<ProbeReady>()
         .add_message::<RecaptureProbes>()
         .add_systems(PostUpdate, (update_faces, resolution::choose_resolutions).in_set(ProbeSystems::Update));
+}
+
+/// A sampler's local box (`centre`, half extents); a mesh whose bounds are not computed yet
+/// counts as the unit cube.
+fn local_box(aabb: Option<&Aabb>) -> (Vec3, Vec3) {
+    aabb.map_or((Vec3::ZERO, Vec3::ONE), |a| (Vec3::from(a.center), Vec3::from(a.half_extents)))
 }
 
 /// A sphere around the local box (`centre`, half extents `half`) under `transform`:
@@ -364,7 +370,7 @@ fn update_faces(
                 *cubemap =
                     ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
             } else {
-                next.texture_bytes += (cubemap.resolution as u64).pow(2) * 8 * 6;
+                next.texture_bytes += cubemap_bytes(cubemap.resolution);
             }
         }
         let mode = mode(entity, &probe);

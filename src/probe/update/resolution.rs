@@ -15,6 +15,7 @@
 //! frame and keeps the old cubemap bound until the new one is captured.
 
 use bevy::camera::primitives::Aabb;
+use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 
 use super::super::{AutoResolution, ProbeCapture, ProbeFaceCamera, ReflectionProbe, WantedResolution};
@@ -141,6 +142,22 @@ pub(super) fn choose_resolutions(
     if views.is_empty() {
         return;
     }
+    // The largest extent of each named probe's samplers (0 for samplers that are hidden).
+    let mut largest: HashMap<Entity, f32> = HashMap::default();
+    for (sampler, transform, aabb, visible) in &samplers {
+        if !probes.contains(sampler.probe) {
+            continue;
+        }
+        let extent = if visible.get() {
+            let (centre, half) = super::local_box(aabb);
+            let corners = corners(transform, centre, half);
+            views.iter().map(|v| v.extent(&corners)).fold(0.0, f32::max)
+        } else {
+            0.0
+        };
+        let e = largest.entry(sampler.probe).or_insert(0.0);
+        *e = e.max(extent);
+    }
     for (entity, auto, probe, schedule, capture, wanted) in &probes {
         if auto.is_changed() && (auto.min > auto.max || auto.min == 0) {
             let (min, max) = auto.range();
@@ -152,26 +169,13 @@ pub(super) fn choose_resolutions(
         if probe.update == ProbeUpdate::Paused || (probe.update == ProbeUpdate::Once && schedule.ready) {
             continue;
         }
-        let mut named = false;
-        let largest = samplers
-            .iter()
-            .filter(|(s, ..)| s.probe == entity)
-            .inspect(|_| named = true)
-            .filter(|(.., visible)| visible.get())
-            .map(|(_, transform, aabb, _)| {
-                let (centre, half) = aabb
-                    .map_or((Vec3::ZERO, Vec3::ONE), |a| (Vec3::from(a.center), Vec3::from(a.half_extents)));
-                let corners = corners(transform, centre, half);
-                views.iter().map(|v| v.extent(&corners)).fold(0.0, f32::max)
-            })
-            .fold(0.0, f32::max);
-        if !named {
+        let Some(&largest) = largest.get(&entity) else {
             // Nothing says how the probe is seen: keep its own resolution (clamped).
             if wanted.is_some() {
                 commands.entity(entity).remove::<WantedResolution>();
             }
             continue;
-        }
+        };
         let current = wanted.map_or(capture.settings.resolution, |w| w.0);
         let (min, max) = auto.range();
         let new = WantedResolution(size(current, largest, (min.min(fits), max.min(fits))));
