@@ -1,5 +1,6 @@
 //! Capture budget benchmark: frame cost and image error of update modes and budgets on the
-//! showcase (the seed report's scene: six probes, Suzanne turning, the camera orbiting), all
+//! showcase (the seed report's scene, six probes, plus a rough metal sphere whose probe lights
+//! the `StandardMaterial`s: seven probes; Suzanne turning, the camera orbiting), all
 //! in one run on one adapter.
 //!
 //! ```text
@@ -23,7 +24,10 @@
 //!   static scene with probes off;
 //! - `64 probes`: the showcase plus 58 small mirror spheres with probes, at the default
 //!   budget, against the 6 probes at the default budget, and against the same 64 objects with
-//!   their probes paused (what drawing the 58 extra mirrors costs, probes aside).
+//!   their probes paused (what drawing the 58 extra mirrors costs, probes aside);
+//! - `light`: the metal sphere's `ProbeLight` removed vs kept, at the default budget and with
+//!   every face every frame: what filtering its cubemap for `StandardMaterial` costs (Bevy's
+//!   GGX filter runs on the frame after each capture of that probe; filters/frame counts them).
 //!
 //! Per row: median and 99th-percentile frame time (wall clock: simulation, rendering, waiting
 //! for the GPU; the readback is not timed) as ratios to the baseline of the same run, faces per
@@ -41,6 +45,7 @@ use std::time::Instant;
 use bevy::prelude::*;
 use bevy_prism::eval::metrics::flip_map;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
+use bevy_prism::light::LightStats;
 use bevy_prism::prelude::*;
 use bevy_prism::probe::{AutoResolution, ProbeStats};
 use clap::Parser;
@@ -79,6 +84,8 @@ struct Config {
     /// The sun casts shadows; `capture_shadows` is every probe's `shadows`.
     sun_shadows: bool,
     capture_shadows: bool,
+    /// The metal sphere's `ProbeLight` stays (the showcase as shipped); `false` removes it.
+    probe_light: bool,
 }
 
 struct Row {
@@ -87,6 +94,8 @@ struct Row {
     times: Vec<f64>,
     faces: Vec<u32>,
     flips: Vec<f64>,
+    /// Probe-light filter passes requested per frame.
+    filters: Vec<u32>,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -176,6 +185,13 @@ fn run_row(
     for (entity, a) in auto {
         r.world_mut().entity_mut(entity).insert(a);
     }
+    if !config.probe_light {
+        let lit: Vec<Entity> =
+            r.world_mut().query_filtered::<Entity, With<ProbeLight>>().iter(r.world()).collect();
+        for entity in lit {
+            r.world_mut().entity_mut(entity).remove::<ProbeLight>();
+        }
+    }
     let sky = r.world().resource::<AssetServer>().load(showcase::sky_path("sky"));
     let bundle = r.main_camera();
     let camera = r
@@ -192,7 +208,14 @@ fn run_row(
     r.world_mut().insert_resource(config.budget);
     set_updates(&mut r, config.update);
     let adapter = r.adapter_name();
-    let mut row = Row { name: config.name, adapter, times: Vec::new(), faces: Vec::new(), flips: Vec::new() };
+    let mut row = Row {
+        name: config.name,
+        adapter,
+        times: Vec::new(),
+        faces: Vec::new(),
+        flips: Vec::new(),
+        filters: Vec::new(),
+    };
     let measured_from = if config.moving { 0 } else { 30 };
     for i in 0..args.frames + measured_from {
         let frame = i.saturating_sub(measured_from);
@@ -208,6 +231,7 @@ fn run_row(
         }
         row.times.push(ms);
         row.faces.push(r.world().resource::<ProbeStats>().faces_rendered);
+        row.filters.push(r.world().resource::<LightStats>().filtering);
         if config.moving && (record || !reference.is_empty()) {
             let image = r.read_main_view().map_err(|e| e.to_string())?;
             if record {
@@ -248,6 +272,7 @@ fn run(args: Args) -> Result<(), String> {
         auto: None,
         sun_shadows: false,
         capture_shadows: true,
+        probe_light: true,
     };
     let off = Config { freeze_after: Some(0), ..row("probes off", CaptureBudget::UNLIMITED, every) };
     let all = row("every face every frame", CaptureBudget::UNLIMITED, every);
@@ -327,35 +352,54 @@ fn run(args: Args) -> Result<(), String> {
         many_rows.push(run_row(&args, many_off, &mut Vec::new(), false)?);
     }
 
+    let mut light_rows = Vec::new();
+    if wanted("light") {
+        let unlit = |c: Config| Config { probe_light: false, ..c };
+        for (off_name, on_name, budget) in [
+            ("no probe light, default budget", "probe light, default budget", default),
+            (
+                "no probe light, every face every frame",
+                "probe light, every face every frame",
+                CaptureBudget::UNLIMITED,
+            ),
+        ] {
+            light_rows.push(run_row(&args, unlit(row(off_name, budget, every)), &mut Vec::new(), false)?);
+            light_rows.push(run_row(&args, row(on_name, budget, every), &mut Vec::new(), false)?);
+        }
+    }
+
     let adapter = base.adapter.clone();
     println!("adapter: {adapter}");
     println!(
         "showcase, main view {0}², probes {1}², {2} frames per row; ratios to the row named in 'against'\n",
         args.size, args.resolution, args.frames
     );
-    println!("| row | against | median ms | median × | p99 × | faces/frame | mean FLIP | worst FLIP |");
-    println!("|---|---|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| row | against | median ms | median × | p99 × | faces/frame | filters/frame | mean FLIP | worst FLIP |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut csv = String::from(
-        "adapter,main_view,probe_resolution,frames,row,against,median_ms,median_ratio,p99_ratio,mean_faces,mean_flip,max_flip\n",
+        "adapter,main_view,probe_resolution,frames,row,against,median_ms,median_ratio,p99_ratio,mean_faces,mean_filters,mean_flip,max_flip\n",
     );
     let mut report = |r: &Row, against: &Row| {
         let (m, p99) = r.median_p99();
         let (bm, _) = against.median_p99();
         let faces = r.faces.iter().sum::<u32>() as f64 / r.faces.len().max(1) as f64;
+        let filters = r.filters.iter().sum::<u32>() as f64 / r.filters.len().max(1) as f64;
         let (mean_flip, max_flip) = if r.flips.is_empty() {
             (f64::NAN, f64::NAN)
         } else {
             (r.flips.iter().sum::<f64>() / r.flips.len() as f64, r.flips.iter().copied().fold(0.0, f64::max))
         };
         println!(
-            "| {} | {} | {m:.1} | {:.3} | {:.3} | {faces:.1} | {mean_flip:.4} | {max_flip:.4} |",
+            "| {} | {} | {m:.1} | {:.3} | {:.3} | {faces:.1} | {filters:.2} | {mean_flip:.4} | {max_flip:.4} |",
             r.name,
             against.name,
             m / bm,
             p99 / bm
         );
         csv += &format!(
-            "\"{adapter}\",{},{},{},\"{}\",\"{}\",{m:.3},{:.4},{:.4},{faces:.2},{mean_flip:.5},{max_flip:.5}\n",
+            "\"{adapter}\",{},{},{},\"{}\",\"{}\",{m:.3},{:.4},{:.4},{faces:.2},{filters:.3},{mean_flip:.5},{max_flip:.5}\n",
             args.size,
             args.resolution,
             args.frames,
@@ -383,6 +427,10 @@ fn run(args: Args) -> Result<(), String> {
         report(many, few);
         report(many_off, &base);
         report(many, many_off);
+    }
+    for pair in light_rows.chunks(2) {
+        report(&pair[0], &base);
+        report(&pair[1], &pair[0]);
     }
     if let Some(path) = &args.csv {
         std::fs::write(path, csv).map_err(|e| format!("cannot write {path}: {e}"))?;

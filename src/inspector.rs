@@ -4,7 +4,8 @@
 //! camera, or the camera with `bevy_egui::PrimaryEguiContext`): frame time, probe count, faces
 //! rendered this frame (and due, deferred by the budget, unseen), the [`CaptureBudget`] and
 //! probe texture memory; every probe's resolution (fixed, or [`AutoResolution`] with the size
-//! it chose), update mode, staleness, capture shadows and planes; every [`RefractiveMaterial`]
+//! it chose), update mode, staleness, capture shadows and planes, and whether it lights
+//! `StandardMaterial`s ([`ProbeLight`], with the filter passes run); every [`RefractiveMaterial`]
 //! in use with its index of refraction, Abbe number,
 //! dispersion sampling, Fresnel model, reflectance, tint and base colour. Values are written
 //! back only when they change, so an idle inspector costs no material or probe rebuilds.
@@ -23,6 +24,7 @@ use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 
 use crate::RefractiveMaterial;
+use crate::light::{LightStats, ProbeLight};
 use crate::optics::{DispersionSampling, FresnelModel};
 use crate::probe::{
     AutoResolution, CaptureBudget, ProbeCubemap, ProbeSchedule, ProbeStats, ProbeUpdate, ReflectionProbe,
@@ -53,6 +55,7 @@ fn inspector_window(
     objects: Query<(Entity, Option<&Name>, &MeshMaterial3d<RefractiveMaterial>)>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
     stats: Res<ProbeStats>,
+    light_stats: Res<LightStats>,
     mut budget: ResMut<CaptureBudget>,
     diagnostics: Res<DiagnosticsStore>,
 ) {
@@ -65,16 +68,18 @@ fn inspector_window(
                 &mut probes,
                 &objects,
                 &mut materials,
-                &stats,
+                (&stats, &light_stats),
                 &mut budget,
                 &diagnostics,
             );
-            for (entity, automatic) in toggled {
-                if automatic {
-                    commands.entity(entity).insert(AutoResolution::default());
-                } else {
-                    commands.entity(entity).remove::<AutoResolution>();
-                }
+            for (entity, toggle) in toggled {
+                let mut entity = commands.entity(entity);
+                match toggle {
+                    Toggle::AutoSize(true) => entity.insert(AutoResolution::default()),
+                    Toggle::AutoSize(false) => entity.remove::<AutoResolution>(),
+                    Toggle::Light(true) => entity.insert(ProbeLight::default()),
+                    Toggle::Light(false) => entity.remove::<ProbeLight>(),
+                };
             }
         });
     });
@@ -87,18 +92,25 @@ type ProbeRow = (
     &'static ProbeSchedule,
     Option<&'static ProbeCubemap>,
     Has<AutoResolution>,
+    Has<ProbeLight>,
 );
 
-/// Draws the window's contents; returns the probes whose automatic size was switched (on/off).
+/// A component switched on or off on a probe.
+enum Toggle {
+    AutoSize(bool),
+    Light(bool),
+}
+
+/// Draws the window's contents; returns the components switched on the probes.
 fn inspector_contents(
     ui: &mut egui::Ui,
     probes: &mut Query<ProbeRow>,
     objects: &Query<(Entity, Option<&Name>, &MeshMaterial3d<RefractiveMaterial>)>,
     materials: &mut Assets<RefractiveMaterial>,
-    stats: &ProbeStats,
+    (stats, light_stats): (&ProbeStats, &LightStats),
     budget: &mut ResMut<CaptureBudget>,
     diagnostics: &DiagnosticsStore,
-) -> Vec<(Entity, bool)> {
+) -> Vec<(Entity, Toggle)> {
     let mut toggled = Vec::new();
     let frame_ms =
         diagnostics.get(&FrameTimeDiagnosticsPlugin::FRAME_TIME).and_then(|d| d.smoothed()).unwrap_or(0.0);
@@ -115,9 +127,13 @@ fn inspector_contents(
         stats.faces_due.saturating_sub(stats.faces_rendered),
         stats.faces_unseen
     ));
+    ui.label(format!(
+        "{} probe lights · {} filtering this frame · {} filter passes",
+        light_stats.lights, light_stats.filtering, light_stats.filtered
+    ));
     budget_controls(ui, budget);
     egui::CollapsingHeader::new("Probes").default_open(true).show(ui, |ui| {
-        for (entity, name, mut probe, schedule, cubemap, auto) in probes.iter_mut() {
+        for (entity, name, mut probe, schedule, cubemap, auto, light) in probes.iter_mut() {
             let mut edit = probe.clone();
             ui.separator();
             ui.label(name.map_or_else(|| entity.to_string(), |n| n.to_string()));
@@ -126,13 +142,17 @@ fn inspector_contents(
                 schedule.staleness().map_or("never captured".to_string(), |s| format!("{s} frames stale"));
             let size = cubemap.map_or("no cubemap".to_string(), |c| format!("{}²", c.resolution));
             ui.label(format!("{size} · {rendering}/6 faces this frame · {stale}"));
-            let mut automatic = auto;
+            let (mut automatic, mut lights) = (auto, light);
             probe_controls(ui, entity, &mut edit, &mut automatic);
+            ui.checkbox(&mut lights, "lights StandardMaterial");
             if edit != *probe {
                 *probe = edit;
             }
             if automatic != auto {
-                toggled.push((entity, automatic));
+                toggled.push((entity, Toggle::AutoSize(automatic)));
+            }
+            if lights != light {
+                toggled.push((entity, Toggle::Light(lights)));
             }
         }
     });

@@ -54,6 +54,10 @@
 //!    an entity that names the probe with [`UseProbe`]) is bound to that cubemap and reflects
 //!    and refracts it; [`optics`] holds the CPU twin of every formula its shaders use.
 //!
+//! 3. [`light`]: a [`ProbeLight`] on a probe makes its cubemap a Bevy reflection probe, so
+//!    `StandardMaterial` meshes in its volume reflect the live scene (filtered by Bevy's GGX
+//!    filter only on the frame after the cubemap changed).
+//!
 //! [`skybox`] turns equirectangular HDR images into cubemaps for Bevy's `Skybox` (and so for
 //! the probes' backgrounds).
 //!
@@ -68,6 +72,7 @@
 //!   tracer: scene files both render, image metrics (PSNR, SSIM, FLIP) and frame timings;
 //! - `inspector`: `inspector`, a live egui panel for probes and materials.
 
+pub mod bake;
 pub mod cubemap;
 #[cfg(feature = "eval")]
 pub mod eval;
@@ -75,6 +80,7 @@ pub mod eval;
 pub mod headless;
 #[cfg(feature = "inspector")]
 pub mod inspector;
+pub mod light;
 pub mod material;
 pub mod optics;
 pub mod probe;
@@ -82,6 +88,7 @@ pub mod skybox;
 
 use bevy::prelude::*;
 
+pub use light::{LightVolume, ProbeLight};
 pub use material::{RefractiveMaterial, UseProbe};
 pub use optics::{DispersionSampling, FresnelModel};
 pub use probe::{
@@ -92,6 +99,7 @@ pub use probe::{
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
 pub mod prelude {
     pub use crate::PrismPlugin;
+    pub use crate::light::{LightVolume, ProbeLight};
     pub use crate::material::{RefractiveMaterial, UseProbe};
     pub use crate::optics::{DispersionSampling, FresnelModel};
     pub use crate::probe::{
@@ -107,6 +115,12 @@ pub struct PrismPlugin;
 
 impl Plugin for PrismPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins((probe::ProbePlugin, material::RefractiveMaterialPlugin, skybox::SkyboxPlugin));
+        app.add_plugins((
+            probe::ProbePlugin,
+            material::RefractiveMaterialPlugin,
+            light::ProbeLightPlugin,
+            bake::BakePlugin,
+            skybox::SkyboxPlugin,
+        ));
     }
 }

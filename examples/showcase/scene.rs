@@ -1,6 +1,8 @@
 //! The showcase scene: the seed report's set-up. A glass Suzanne (Bevy's glTF loader) turns on
 //! a pedestal, surrounded by mirror and glass spheres and cubes (one strongly dispersive) over a
-//! checker floor, every object with its own dynamic probe, under an HDRI sky.
+//! checker floor, every object with its own dynamic probe, under an HDRI sky. A rough metal
+//! sphere (Bevy's `StandardMaterial`) carries a probe that lights Bevy's own materials
+//! ([`ProbeLight`]): it, the glossy floor and the pedestal reflect the live scene.
 //!
 //! Shared by the showcase example (windowed and `--headless`) and its smoke test.
 
@@ -48,25 +50,33 @@ pub fn spawn_with_model(world: &mut World, resolution: u32, model_path: &str) {
         .resource::<AssetServer>()
         .load(GltfAssetLabel::Primitive { mesh: 0, primitive: 0 }.from_asset(model_path.to_string()));
     let floor_texture = checker::checker(&mut world.resource_mut::<Assets<Image>>(), 200, 40);
-    let (floor, pedestal, sphere, cube) = {
+    let (floor, pedestal, sphere, cube, metal_sphere) = {
         let mut meshes = world.resource_mut::<Assets<Mesh>>();
         (
             meshes.add(Plane3d::default().mesh().size(14.0, 14.0)),
             meshes.add(Cylinder::new(0.45, 0.6)),
             meshes.add(Sphere::new(0.45).mesh().uv(64, 32)),
             meshes.add(Cuboid::from_length(0.7)),
+            meshes.add(Sphere::new(0.35).mesh().uv(64, 32)),
         )
     };
-    let (floor_material, stone) = {
+    let (floor_material, stone, rough_metal) = {
         let mut m = world.resource_mut::<Assets<StandardMaterial>>();
         (
             m.add(StandardMaterial {
                 base_color_texture: Some(floor_texture),
                 uv_transform: bevy::math::Affine2::from_scale(Vec2::splat(7.0)),
-                perceptual_roughness: 0.9,
+                // Glossy: it reflects the scene through the metal sphere's probe light.
+                perceptual_roughness: 0.35,
                 ..default()
             }),
             m.add(StandardMaterial { base_color: Color::srgb(0.55, 0.5, 0.45), ..default() }),
+            m.add(StandardMaterial {
+                base_color: Color::srgb(0.95, 0.93, 0.88),
+                metallic: 1.0,
+                perceptual_roughness: 0.3,
+                ..default()
+            }),
         )
     };
     let materials = {
@@ -121,6 +131,15 @@ pub fn spawn_with_model(world: &mut World, resolution: u32, model_path: &str) {
         ("Gold mirror cube", cube.clone(), 4, Vec3::new(-1.0, 0.35, -1.4)),
         ("Water cube", cube, 5, Vec3::new(2.1, 0.35, -0.6)),
     ];
+    world.spawn((
+        Name::new("Rough metal sphere"),
+        Mesh3d(metal_sphere),
+        MeshMaterial3d(rough_metal),
+        probe.clone(),
+        // Its cubemap lights every StandardMaterial on the 14 m floor.
+        ProbeLight { volume: LightVolume::Cube(16.0), ..default() },
+        Transform::from_xyz(-0.3, 0.35, 1.5),
+    ));
     for (name, mesh, material, position) in around {
         world.spawn((
             Name::new(name),

@@ -20,8 +20,9 @@ use bevy::prelude::*;
 use super::method::{Dispersion, Method, Technique};
 use super::scene::{Environment, MaterialDesc, Object, SceneFile, Shape, checker_tiles};
 use crate::headless::{HeadlessRenderer, LinearImage};
+use crate::light::environment_light;
 use crate::probe::{CaptureBudget, ProbeStats, ProbeUpdate};
-use crate::skybox::{environment_light, equirect_to_cubemap};
+use crate::skybox::equirect_to_cubemap;
 use crate::{ReflectionProbe, RefractiveMaterial};
 
 /// Face size of the environment cubemap (a 512×256 HDRI has 128 texels per 90° at the equator).
@@ -140,17 +141,16 @@ fn apply_environment(
             let (cube, _) = equirect_to_cubemap(&source, SKY_FACE_SIZE)?;
             let rotation = Quat::from_rotation_y(h.rotation_deg.to_radians());
             let mut images = world.resource_mut::<Assets<Image>>();
-            let skybox = Skybox { image: Some(images.add(cube)), brightness: h.intensity, rotation };
-            let light = if method.technique == Technique::Standard {
-                Some(environment_light(&mut images, &source, SKY_FACE_SIZE, h.intensity, rotation)?)
-            } else {
-                None
-            };
-            let mut camera = world.entity_mut(camera);
-            camera.insert(skybox);
-            if let Some(light) = light {
-                camera.insert(light);
+            let cube = images.add(cube);
+            let skybox = Skybox { image: Some(cube.clone()), brightness: h.intensity, rotation };
+            if method.technique == Technique::Standard {
+                // Filtered once on the GPU by Bevy's GGX filter (what `EquirectSkybox` does).
+                let (light, filter) =
+                    environment_light(&mut images, cube, SKY_FACE_SIZE, h.intensity, rotation)?;
+                world.spawn(filter);
+                world.entity_mut(camera).insert(light);
             }
+            world.entity_mut(camera).insert(skybox);
         }
     }
     Ok(())

@@ -324,6 +324,7 @@ impl Background {
             brightness: self.skybox.as_ref().map_or(0.0, |s| s.brightness) * self.exposure.exposure(),
             rotation: self.skybox.as_ref().map_or(Quat::IDENTITY, |s| s.rotation),
             clear: self.clear.to_linear(),
+            exposure: self.exposure.exposure(),
         }
     }
 

@@ -36,6 +36,7 @@
 //! new one needs has been captured (in an earlier frame, so other probes never see a black
 //! face either): materials never flash black, under any budget. The old image is then dropped.
 
+mod baked;
 mod capture;
 mod render;
 mod update;
@@ -47,6 +48,8 @@ use bevy::render::extract_component::ExtractComponent;
 use bevy::render::render_resource::ShaderType;
 use bevy::transform::TransformSystems;
 
+pub(crate) use baked::BakedState;
+pub use baked::{BakedCubemap, check_cubemap};
 pub use update::{
     BOUNCE_SHARE, CaptureBudget, DEMAND_GAIN, EDGE_MARGIN, ProbeReady, ProbeSampler, ProbeSchedule,
     ProbeStats, ProbeUpdate, RecaptureProbes,
@@ -246,6 +249,9 @@ pub struct ProbeSky {
     pub rotation: Quat,
     /// The clear colour (linear), where there is no skybox.
     pub clear: LinearRgba,
+    /// The capture views' exposure (Bevy's `Exposure::exposure()` of the scene camera): a
+    /// cubemap texel's RGB is the radiance it saw times this.
+    pub exposure: f32,
 }
 
 /// Marks one of a probe's six capture cameras.
@@ -338,6 +344,7 @@ impl Plugin for ProbePlugin {
             .register_type::<ProbeFaceCamera>()
             .register_type::<ProbeSky>()
             .register_type::<AutoResolution>()
+            .register_type::<BakedCubemap>()
             .configure_sets(
                 PostUpdate,
                 (

@@ -96,40 +96,6 @@ impl Equirect {
         let bottom = self.fetch(x0, y0 + 1).lerp(self.fetch(x0 + 1, y0 + 1), fx);
         top.lerp(bottom, fy)
     }
-
-    /// The nine spherical-harmonic coefficients (bands 0–2) of the radiance.
-    fn sh9(&self) -> [Vec3; 9] {
-        let mut c = [Vec3::ZERO; 9];
-        let (w, h) = (self.width as f32, self.height as f32);
-        for y in 0..self.height {
-            let theta = (y as f32 + 0.5) / h * PI;
-            let d_omega = (2.0 * PI / w) * (PI / h) * theta.sin();
-            for x in 0..self.width {
-                let phi = ((x as f32 + 0.5) / w - 0.5) * 2.0 * PI;
-                let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
-                let l = self.texels[(y * self.width + x) as usize] * d_omega;
-                for (ci, yi) in c.iter_mut().zip(sh9_basis(d)) {
-                    *ci += l * yi;
-                }
-            }
-        }
-        c
-    }
-}
-
-/// Real spherical harmonics up to band 2 at unit direction `d`.
-fn sh9_basis(d: Vec3) -> [f32; 9] {
-    [
-        0.282_095,
-        0.488_603 * d.y,
-        0.488_603 * d.z,
-        0.488_603 * d.x,
-        1.092_548 * d.x * d.y,
-        1.092_548 * d.y * d.z,
-        0.315_392 * (3.0 * d.z * d.z - 1.0),
-        1.092_548 * d.x * d.z,
-        0.546_274 * (d.x * d.x - d.y * d.y),
-    ]
 }
 
 /// Six `size`² faces of linear RGB, face-major, texel rows top to bottom.
@@ -147,39 +113,13 @@ fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
     faces
 }
 
-/// An `Rgba16Float` cube image from [`cube_faces`] data, with a box-filtered mip chain when
-/// `mips` (what Bevy's environment map light samples by roughness).
-fn cube_image(faces: &[Vec3], size: u32, mips: bool) -> Image {
-    let levels = if mips { size.ilog2() + 1 } else { 1 };
-    let n = size as usize;
-    let mut data = Vec::new();
-    for face in 0..6 {
-        // Layer-major: all mips of a face, then the next face.
-        let mut level: Vec<Vec3> = faces[face * n * n..(face + 1) * n * n].to_vec();
-        let mut s = n;
-        for l in 0..levels {
-            for c in &level {
-                for channel in [c.x, c.y, c.z, 1.0] {
-                    data.extend_from_slice(&f16::from_f32(channel).to_le_bytes());
-                }
-            }
-            if l + 1 < levels {
-                let half = s / 2;
-                level = (0..half * half)
-                    .map(|i| {
-                        let (x, y) = (2 * (i % half), 2 * (i / half));
-                        (level[y * s + x]
-                            + level[y * s + x + 1]
-                            + level[(y + 1) * s + x]
-                            + level[(y + 1) * s + x + 1])
-                            / 4.0
-                    })
-                    .collect();
-                s = half;
-            }
-        }
-    }
-    // `Image::new` checks the data against mip 0 alone.
+/// An `Rgba16Float` cube image from [`cube_faces`] data.
+fn cube_image(faces: &[Vec3], size: u32) -> Image {
+    let data = faces
+        .iter()
+        .flat_map(|c| [c.x, c.y, c.z, 1.0])
+        .flat_map(|channel| f16::from_f32(channel).to_le_bytes())
+        .collect();
     let mut image = Image::new_uninit(
         Extent3d { width: size, height: size, depth_or_array_layers: 6 },
         TextureDimension::D2,
@@ -187,7 +127,6 @@ fn cube_image(faces: &[Vec3], size: u32, mips: bool) -> Image {
         RenderAssetUsages::default(),
     );
     image.data = Some(data);
-    image.texture_descriptor.mip_level_count = levels;
     image.texture_view_descriptor =
         Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
     image
@@ -204,51 +143,7 @@ pub fn equirect_to_cubemap(source: &Image, face_size: u32) -> Result<(Image, Con
     let mut report = ConversionReport::default();
     let equirect = Equirect::read(source, &mut report)?;
     let faces = cube_faces(face_size, |d| equirect.sample(d));
-    Ok((cube_image(&faces, face_size, false), report))
-}
-
-/// An image-based light from an equirectangular image, for Bevy's `EnvironmentMapLight`:
-/// `(diffuse, specular)` cubemaps. The diffuse map is the irradiance of the first nine
-/// spherical harmonics (Ramamoorthi & Hanrahan, "An Efficient Representation for Irradiance
-/// Environment Maps", SIGGRAPH 2001) divided by π, so a uniform sky of radiance `L` gives `L`
-/// (what Bevy's diffuse lookup expects); the specular map is the environment with a
-/// box-filtered mip chain (an approximation of the GGX prefilter: rough surfaces come out
-/// blurred, not exact).
-pub fn equirect_to_environment_light(source: &Image, face_size: u32) -> Result<(Image, Image), String> {
-    if !face_size.is_power_of_two() {
-        return Err(format!("face size {face_size} is not a power of two"));
-    }
-    let mut report = ConversionReport::default();
-    let equirect = Equirect::read(source, &mut report)?;
-    let sh = equirect.sh9();
-    // Cosine-lobe convolution per band (π, 2π/3, π/4), then ÷ π.
-    let band = [1.0, 2.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0, 0.25, 0.25, 0.25, 0.25, 0.25];
-    let irradiance = |d: Vec3| {
-        let y = sh9_basis(d);
-        (0..9).fold(Vec3::ZERO, |acc, i| acc + sh[i] * y[i] * band[i]).max(Vec3::ZERO)
-    };
-    let diffuse = cube_image(&cube_faces(16, irradiance), 16, false);
-    let specular = cube_image(&cube_faces(face_size, |d| equirect.sample(d)), face_size, true);
-    Ok((diffuse, specular))
-}
-
-/// Bevy's `EnvironmentMapLight` from an equirectangular image
-/// ([`equirect_to_environment_light`]), its maps added to `images`.
-pub fn environment_light(
-    images: &mut Assets<Image>,
-    source: &Image,
-    face_size: u32,
-    intensity: f32,
-    rotation: Quat,
-) -> Result<EnvironmentMapLight, String> {
-    let (diffuse, specular) = equirect_to_environment_light(source, face_size)?;
-    Ok(EnvironmentMapLight {
-        diffuse_map: images.add(diffuse),
-        specular_map: images.add(specular),
-        intensity,
-        rotation,
-        ..default()
-    })
+    Ok((cube_image(&faces, face_size), report))
 }
 
 /// On a camera: use this equirectangular image as the camera's `Skybox`.
@@ -273,8 +168,10 @@ pub struct EquirectSkybox {
     /// Skybox brightness in cd/m² (Bevy's `Skybox::brightness`); with Bevy's default camera
     /// exposure, 1000 shows the image's values about as they are.
     pub brightness: f32,
-    /// Also light the scene with the sky: an `EnvironmentMapLight` of this intensity
-    /// ([`equirect_to_environment_light`]); `None`: the sky is only a background.
+    /// Also light the scene with the sky: an `EnvironmentMapLight` of this intensity on the
+    /// camera, filtered once per sky on the GPU by Bevy's GGX filter
+    /// ([`light::environment_light`](crate::light::environment_light); faces of `face_size`
+    /// rounded up to a power of two); `None`: the sky is only a background.
     pub environment_light: Option<f32>,
 }
 
@@ -344,18 +241,25 @@ fn convert_equirect_skyboxes(
                         report.clamped_texels
                     );
                 }
-                let light = sky.environment_light.map(|intensity| {
-                    let size = sky.face_size.max(1).next_power_of_two();
-                    environment_light(&mut images, &source, size, intensity, Quat::IDENTITY)
-                });
+                let size = sky.face_size.max(1).next_power_of_two();
+                let light_cube = (size != cube.texture_descriptor.size.width)
+                    .then(|| equirect_to_cubemap(&source, size).map(|(c, _)| c));
                 let cubemap = images.add(cube);
+                let light = sky.environment_light.map(|intensity| {
+                    let light_cube = match light_cube {
+                        Some(c) => images.add(c?),
+                        None => cubemap.clone(),
+                    };
+                    crate::light::environment_light(&mut images, light_cube, size, intensity, Quat::IDENTITY)
+                });
                 commands.entity(entity).insert((
                     Skybox { image: Some(cubemap.clone()), brightness: sky.brightness, ..default() },
                     EquirectSkyboxCubemap { source: id, cubemap, report },
                 ));
                 match light {
-                    Some(Ok(light)) => {
+                    Some(Ok((light, filter))) => {
                         commands.entity(entity).insert(light);
+                        commands.spawn(filter);
                     }
                     Some(Err(e)) => error!("EquirectSkybox on {entity}: no environment light: {e}"),
                     None => {
@@ -393,28 +297,6 @@ mod tests {
             TextureFormat::Rgba32Float,
             RenderAssetUsages::default(),
         )
-    }
-
-    #[test]
-    fn uniform_sky_irradiance_and_mips() {
-        let (w, h) = (64u32, 32u32);
-        let c = Vec3::new(0.5, 0.25, 1.0);
-        let source = rgba32f(w, h, (0..w * h).map(|_| c));
-        let (diffuse, specular) = equirect_to_environment_light(&source, 32).unwrap();
-        // A uniform sky of radiance L: irradiance π L, stored ÷ π.
-        let bytes = diffuse.data.as_ref().unwrap();
-        for texel in [0usize, 100, 6 * 16 * 16 - 1] {
-            let got: Vec<f32> = (0..3)
-                .map(|i| {
-                    f16_to_f32(u16::from_le_bytes([bytes[texel * 8 + 2 * i], bytes[texel * 8 + 2 * i + 1]]))
-                })
-                .collect();
-            assert!(Vec3::new(got[0], got[1], got[2]).distance(c) < 0.01, "{got:?}");
-        }
-        assert_eq!(specular.texture_descriptor.mip_level_count, 6);
-        let texels: usize = (0..6).map(|l| (32usize >> l).pow(2)).sum();
-        assert_eq!(specular.data.as_ref().unwrap().len(), 6 * texels * 8);
-        assert!(equirect_to_environment_light(&source, 24).is_err());
     }
 
     #[test]

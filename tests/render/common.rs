@@ -8,6 +8,16 @@ use bevy_prism::prelude::*;
 /// Background of every test scene (linear RGB), distinct from every object colour.
 pub const SKY: Vec3 = Vec3::new(0.2, 0.4, 0.8);
 
+/// One colour per axis direction, in face order (+X, −X, +Y, −Y, +Z, −Z).
+pub const AXIS_COLORS: [Vec3; 6] = [
+    Vec3::new(1.0, 0.0, 0.0),
+    Vec3::new(0.0, 1.0, 0.0),
+    Vec3::new(0.0, 0.0, 1.0),
+    Vec3::new(1.0, 0.0, 1.0),
+    Vec3::new(1.0, 0.5, 0.0),
+    Vec3::new(0.5, 0.0, 1.0),
+];
+
 /// Side of the main view in the tests, in pixels.
 pub const VIEW: u32 = 96;
 

@@ -3,11 +3,13 @@
 //!
 //! Run with one test thread: every test builds its own small app on the one adapter.
 
+mod bake;
 mod budget;
 mod common;
 #[cfg(feature = "eval")]
 mod evaluation;
 mod exit;
+mod light;
 mod lookup;
 mod memory;
 mod probe_capture;

@@ -94,14 +94,6 @@ fn mirror_sphere_reflects_red_cube() {
 #[test]
 fn every_face_has_bevy_orientation() {
     let mut r = renderer();
-    let axis_colors = [
-        Vec3::new(1.0, 0.0, 0.0),
-        Vec3::new(0.0, 1.0, 0.0),
-        Vec3::new(0.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.5, 0.0),
-        Vec3::new(0.5, 0.0, 1.0),
-    ];
     let up_marker = Vec3::new(1.0, 1.0, 0.0);
     let right_marker = Vec3::new(0.0, 1.0, 1.0);
     let mut objects = Vec::new();
@@ -109,7 +101,7 @@ fn every_face_has_bevy_orientation() {
         let axis = face_direction(face, 0.5, 0.5).normalize();
         let up = (face_direction(face, 0.5, 0.0) - axis).normalize();
         let right = (face_direction(face, 1.0, 0.5) - axis).normalize();
-        objects.push((axis * 4.0, 1.0, axis_colors[face]));
+        objects.push((axis * 4.0, 1.0, AXIS_COLORS[face]));
         objects.push((axis * 4.0 + up * 1.6, 0.6, up_marker));
         objects.push((axis * 4.0 + right * 1.6, 0.6, right_marker));
     }

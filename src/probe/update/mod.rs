@@ -178,7 +178,11 @@ pub(super) fn plugin(app: &mut App) {
         .register_type::<ProbeSampler>()
         .add_message::<ProbeReady>()
         .add_message::<RecaptureProbes>()
-        .add_systems(PostUpdate, (update_faces, resolution::choose_resolutions).in_set(ProbeSystems::Update));
+        .add_systems(
+            PostUpdate,
+            ((super::baked::bind_baked, update_faces).chain(), resolution::choose_resolutions)
+                .in_set(ProbeSystems::Update),
+        );
 }
 
 /// A sampler's local box (`centre`, half extents); a mesh whose bounds are not computed yet
@@ -254,6 +258,7 @@ type SamplerItem<'a> = (
 #[allow(clippy::too_many_arguments)]
 fn update_faces(
     mut probes: Query<ProbeItem, Without<ProbeFaceCamera>>,
+    baked: Query<&super::BakedState>,
     mut face_cameras: Query<(&mut Camera, &RenderLayers), With<ProbeFaceCamera>>,
     views: Query<(&Camera, &GlobalTransform, &Projection), (With<Camera3d>, Without<ProbeFaceCamera>)>,
     samplers: Query<SamplerItem>,
@@ -365,7 +370,8 @@ fn update_faces(
         state.demand = sampled.contains(&entity).then(|| demand.get(&entity).copied().unwrap_or([0.0; 6]));
         // A rebuilt probe's new cubemap is bound once every face it needs was captured in an
         // earlier frame (so no view, captures included, ever reads a face not yet rendered).
-        if cubemap.image != capture.cube {
+        let is_baked = matches!(baked.get(entity), Ok(super::BakedState::Bound(_)));
+        if cubemap.image != capture.cube && !is_baked {
             if (0..6).all(|f| !state.needed(f) || state.age[f].is_some_and(|a| a >= 1)) {
                 *cubemap =
                     ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
@@ -373,7 +379,8 @@ fn update_faces(
                 next.texture_bytes += cubemap_bytes(cubemap.resolution);
             }
         }
-        let mode = mode(entity, &probe);
+        // A baked probe captures nothing.
+        let mode = if is_baked { ProbeUpdate::Paused } else { mode(entity, &probe) };
         if mode == ProbeUpdate::OnChange && seen.contains(&entity) {
             let owed = if linked(entity) { budget.bounces } else { 1 };
             for p in &mut state.pending {

@@ -1,0 +1,217 @@
+//! The one GPU filtering path of the crate: Bevy's environment-map filter
+//! (`GeneratedEnvironmentMapLight`: importance-sampled GGX with blue noise for the specular mip
+//! chain, a cosine convolution for the diffuse irradiance; Karis 2013's split sum), run for
+//! exactly the frames a filter pass is owed instead of every frame, and checked in the render
+//! world to have run.
+
+use std::sync::{Arc, Mutex};
+
+use bevy::asset::RenderAssetUsages;
+use bevy::diagnostic::FrameCount;
+use bevy::image::Image;
+use bevy::light::{EnvironmentMapLight, GeneratedEnvironmentMapLight};
+use bevy::pbr::generate::{GeneratorBindGroups, GeneratorPipelines, RenderEnvironmentMap};
+use bevy::prelude::*;
+use bevy::render::render_resource::{
+    Extent3d, PipelineCache, TextureDimension, TextureFormat, TextureUsages, TextureViewDescriptor,
+    TextureViewDimension,
+};
+use bevy::render::sync_world::MainEntity;
+
+use super::LightStats;
+
+/// Face size of the diffuse irradiance cubemap (what Bevy's filter writes).
+const IRRADIANCE_SIZE: u32 = 32;
+
+/// On an entity with an `EnvironmentMapLight`: Bevy's filter writes its maps from `source`
+/// when a pass is owed (one pass, then the component is removed again; see the module docs).
+#[derive(Component, Debug)]
+pub(super) struct EnvironmentFilter {
+    /// The cubemap filtered.
+    pub(super) source: Handle<Image>,
+    /// Frame the targets were made in (the render world has them one frame later); `None`
+    /// until this module first sees the entity.
+    pub(super) targets_frame: Option<u32>,
+    /// A filter pass is owed.
+    pub(super) pending: bool,
+    /// A filter pass was requested and not yet seen to run.
+    pub(super) requested: bool,
+    /// Despawn the entity once its pass ran and none is owed (a sky's one-off filter).
+    pub(super) once: bool,
+    /// Bevy has seen the filter once: see [`run_filters`].
+    pub(super) primed: bool,
+}
+
+/// Main entities of the probe lights whose filter ran, written by the render world and read
+/// (and emptied) by the main world.
+#[derive(Resource, Clone, Default)]
+pub(super) struct FilterLog(Arc<Mutex<Vec<Entity>>>);
+
+/// Requests owed filter passes (for the frame after their targets exist), notices passes Bevy
+/// skipped (pipelines still compiling, images not on the GPU yet) and owes them again, and
+/// removes `GeneratedEnvironmentMapLight` after each pass.
+///
+/// Bevy 0.19.1 builds a filter's bind groups with commands that apply only after its filter
+/// pass of that frame, so the first frame a `GeneratedEnvironmentMapLight` (or one with new
+/// targets) is present filters nothing, or into the previous targets. Each new filter is
+/// therefore primed: present for one frame, uncounted, before the first pass it owes.
+pub(super) fn run_filters(
+    mut commands: Commands,
+    frame: Res<FrameCount>,
+    log: Res<FilterLog>,
+    mut stats: ResMut<LightStats>,
+    mut filters: Query<(
+        Entity,
+        &mut EnvironmentFilter,
+        &EnvironmentMapLight,
+        Has<GeneratedEnvironmentMapLight>,
+    )>,
+) {
+    let ran: Vec<Entity> = std::mem::take(&mut *log.0.lock().unwrap());
+    stats.filtering = 0;
+    for (entity, mut filter, light, generating) in &mut filters {
+        let made = *filter.targets_frame.get_or_insert(frame.0);
+        if filter.requested {
+            filter.requested = false;
+            if ran.contains(&entity) {
+                stats.filtered += 1;
+            } else {
+                filter.pending = true;
+            }
+        }
+        let ready = frame.0 > made;
+        if ready && !filter.primed {
+            filter.primed = true;
+            commands.entity(entity).insert(GeneratedEnvironmentMapLight {
+                environment_map: filter.source.clone(),
+                intensity: light.intensity,
+                rotation: light.rotation,
+                ..default()
+            });
+        } else if filter.pending && ready {
+            commands.entity(entity).insert(GeneratedEnvironmentMapLight {
+                environment_map: filter.source.clone(),
+                intensity: light.intensity,
+                rotation: light.rotation,
+                ..default()
+            });
+            filter.pending = false;
+            filter.requested = true;
+            stats.filtering += 1;
+        } else if filter.once && !filter.pending {
+            commands.entity(entity).despawn();
+        } else if generating {
+            commands.entity(entity).remove::<GeneratedEnvironmentMapLight>();
+        }
+    }
+}
+
+/// An `EnvironmentMapLight` of `intensity` and the filter state that fills its maps from `cube`
+/// (`size`² faces, a power of two): one pass owed, then despawned.
+pub(super) fn filtered_light(
+    images: &mut Assets<Image>,
+    cube: Handle<Image>,
+    size: u32,
+    intensity: f32,
+) -> (EnvironmentMapLight, EnvironmentFilter) {
+    let (diffuse_map, specular_map) = filter_targets(images, size);
+    let light = EnvironmentMapLight { diffuse_map, specular_map, intensity, ..default() };
+    (
+        light,
+        EnvironmentFilter {
+            source: cube,
+            targets_frame: None,
+            pending: true,
+            requested: false,
+            once: true,
+            primed: false,
+        },
+    )
+}
+
+/// An image-based light filtered once from a cubemap by Bevy's GPU filter (GGX-prefiltered
+/// specular mip chain, diffuse irradiance): put the returned `EnvironmentMapLight` on a camera
+/// (or a `LightProbe`) and spawn the returned bundle, an entity that runs the filter pass on
+/// the next frame and then despawns itself. `cube` is a square cube image of `size`² faces,
+/// `size` a power of two (otherwise an error). What
+/// [`EquirectSkybox::environment_light`](crate::skybox::EquirectSkybox::environment_light)
+/// uses.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # #[derive(Resource)]
+/// # struct Sky(Handle<Image>);
+/// fn light_camera(
+///     mut commands: Commands,
+///     mut images: ResMut<Assets<Image>>,
+///     camera: Single<Entity, With<Camera3d>>,
+///     sky: Res<Sky>, // a 256² cube image
+/// ) {
+///     let (light, filter) =
+///         bevy_prism::light::environment_light(&mut images, sky.0.clone(), 256, 1000.0, Quat::IDENTITY)
+///             .unwrap();
+///     commands.entity(*camera).insert(light);
+///     commands.spawn(filter);
+/// }
+/// ```
+pub fn environment_light(
+    images: &mut Assets<Image>,
+    cube: Handle<Image>,
+    size: u32,
+    intensity: f32,
+    rotation: Quat,
+) -> Result<(EnvironmentMapLight, impl Bundle), String> {
+    if !size.is_power_of_two() {
+        return Err(format!("face size {size} is not a power of two"));
+    }
+    let (light, filter) = filtered_light(images, cube, size, intensity);
+    let light = EnvironmentMapLight { rotation, ..light };
+    Ok((light.clone(), (Name::new("environment light filter"), light, filter)))
+}
+
+/// The images Bevy's filter writes: a diffuse irradiance cube and a specular cube with a full
+/// mip chain of `size`² faces (the layout Bevy's `generate_environment_map_light` makes).
+fn filter_targets(images: &mut Assets<Image>, size: u32) -> (Handle<Image>, Handle<Image>) {
+    let cube = |size: u32, mips: u32| {
+        let extent = Extent3d { width: size, height: size, depth_or_array_layers: 6 };
+        let mut image = Image::new_fill(
+            extent,
+            TextureDimension::D2,
+            &[0; 8],
+            TextureFormat::Rgba16Float,
+            RenderAssetUsages::all(),
+        );
+        image.texture_descriptor.usage = TextureUsages::TEXTURE_BINDING | TextureUsages::STORAGE_BINDING;
+        image.texture_descriptor.mip_level_count = mips;
+        if mips > 1 {
+            // Written by the GPU; `Image::new_fill` only filled mip 0.
+            image.data = None;
+        }
+        image.texture_view_descriptor = Some(TextureViewDescriptor {
+            dimension: Some(TextureViewDimension::Cube),
+            mip_level_count: Some(mips),
+            ..default()
+        });
+        image
+    };
+    // Probe resolutions are powers of two (validated by the probe), as Bevy's filter needs.
+    let mips = size.ilog2() + 1;
+    (images.add(cube(IRRADIANCE_SIZE, 1)), images.add(cube(size, mips)))
+}
+
+/// Records the probe lights whose filter pass ran this frame (Bevy's filter skips entities
+/// while its pipelines compile).
+pub(super) fn log_filter_passes(
+    passes: Query<&MainEntity, (With<RenderEnvironmentMap>, With<GeneratorBindGroups>)>,
+    pipelines: Option<Res<GeneratorPipelines>>,
+    cache: Res<PipelineCache>,
+    log: Res<FilterLog>,
+) {
+    let Some(p) = pipelines else { return };
+    let ready = [p.downsample_first, p.downsample_second, p.copy, p.radiance, p.irradiance]
+        .iter()
+        .all(|&id| cache.get_compute_pipeline(id).is_some());
+    if ready && !passes.is_empty() {
+        log.0.lock().unwrap().extend(passes.iter().map(|e| e.id()));
+    }
+}

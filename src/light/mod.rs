@@ -1,0 +1,399 @@
+//! Probes as Bevy light probes: live image-based lighting for `StandardMaterial`.
+//!
+//! A [`ProbeLight`] on a [`ReflectionProbe`] turns the probe's cubemap into a Bevy reflection
+//! probe (a `LightProbe` with an `EnvironmentMapLight`), so every `StandardMaterial` mesh in
+//! its volume — rough metal, car paint, a glossy floor — reflects the live scene, not only the
+//! objects with a [`RefractiveMaterial`](crate::RefractiveMaterial).
+//!
+//! Bevy's PBR shades image-based light with the split-sum approximation (Karis, "Real Shading
+//! in Unreal Engine 4", SIGGRAPH 2013): a mip chain of the environment prefiltered with the GGX
+//! lobe of increasing roughness (sampled by roughness), and a diffuse irradiance cubemap. The
+//! filtering is Bevy's own compute filter (`GeneratedEnvironmentMapLight`: importance-sampled
+//! GGX with blue noise, and a cosine convolution for irradiance); Bevy runs it every frame for
+//! as long as that component is present, so this module adds it for one frame after the
+//! probe's cubemap was rewritten — once every face it needs was captured since the last pass
+//! (a [`CaptureBudget`](crate::CaptureBudget) spreads a probe's faces over frames), or
+//! [`MAX_FILTER_DELAY`] frames after the first of them, and after a change of resolution —
+//! and removes it again: a `Paused`, converged `Once` or unchanged `OnChange` probe costs no
+//! filtering at all.
+//! [`LightStats`] counts the filter passes that ran.
+//!
+//! ## Timing
+//! The filter runs before this frame's captures, so `StandardMaterial` sees the cubemap as it
+//! was at the end of frame *t − 1* (one frame later than a `RefractiveMaterial` on the probe,
+//! which sees frame *t*). Captures see the lit `StandardMaterial`s as of the previous filter,
+//! the same one-bounce-per-frame rule as probes seeing each other.
+//!
+//! ## Submodules
+//! - `filter`: the one GPU filtering path (Bevy's filter, run on the frames a pass is owed,
+//!   checked in the render world to have run), also serving
+//!   [`EquirectSkybox`](crate::skybox::EquirectSkybox)'s environment light
+//!   ([`environment_light`]);
+//! - `cameras`: the fallback that gives a probe's light to the cameras' own
+//!   `EnvironmentMapLight` ([`LightVolume::Cameras`]).
+//!
+//! ## No feedback
+//! The probe's own entity and its descendants never appear in its own captures (see
+//! [`probe`](crate::probe)), so a `StandardMaterial` sphere carrying its own probe does not
+//! reflect its own inside.
+
+mod cameras;
+mod filter;
+
+use bevy::camera::visibility::{RenderLayers, VisibilitySystems};
+use bevy::light::{EnvironmentMapLight, LightProbe, ParallaxCorrection};
+use bevy::prelude::*;
+use bevy::render::renderer::RenderDevice;
+use bevy::render::settings::WgpuFeatures;
+use bevy::render::{Render, RenderApp, RenderSystems};
+
+pub use filter::environment_light;
+use filter::{EnvironmentFilter, FilterLog};
+
+use crate::probe::{BakedCubemap, ProbeCubemap, ProbeSchedule, ProbeSky, ProbeSystems, ReflectionProbe};
+
+/// On a [`ReflectionProbe`]: also light Bevy's `StandardMaterial` meshes with the probe's live
+/// cubemap (GGX-prefiltered specular and diffuse irradiance, filtered only when the cubemap
+/// changed), in a cube around the probe or through the cameras ([`LightVolume`]).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_prism::prelude::*;
+/// fn spawn(mut commands: Commands) {
+///     // Every StandardMaterial within 4 m of (0, 1, 0) reflects what this probe sees.
+///     commands.spawn((
+///         ReflectionProbe::default(),
+///         ProbeLight { volume: LightVolume::Cube(8.0), ..default() },
+///         Transform::from_xyz(0.0, 1.0, 0.0),
+///     ));
+/// }
+/// ```
+///
+/// Invalid settings (a cube size that is not finite and positive, a negative or non-finite
+/// intensity, falloff outside `0..=1`, a parallax box that is not finite and positive) switch
+/// the light off with a warning naming the entity and value; the probe itself keeps working.
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default, Debug, Clone)]
+#[require(ReflectionProbe)]
+pub struct ProbeLight {
+    /// Which meshes the light reaches.
+    pub volume: LightVolume,
+    /// Parallax correction of a [`LightVolume::Cube`]: `None` takes everything captured as infinitely far (a lookup by
+    /// direction, like [`CubeLookup::Centre`](crate::material::CubeLookup::Centre));
+    /// `Some(half_extents)` takes it as the walls of that box around the probe (world units;
+    /// Bevy's parallax-corrected cubemaps, right for a probe in the middle of a box room).
+    pub parallax: Option<Vec3>,
+    /// Fraction of a [`LightVolume::Cube`], per axis, over which the light fades out towards
+    /// its faces (Bevy's `LightProbe::falloff`).
+    pub falloff: Vec3,
+    /// Scale on the captured radiance (1: physically right).
+    pub intensity: f32,
+}
+
+impl Default for ProbeLight {
+    fn default() -> Self {
+        Self { volume: LightVolume::Cube(10.0), parallax: None, falloff: Vec3::ZERO, intensity: 1.0 }
+    }
+}
+
+/// Which meshes a [`ProbeLight`] lights.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Debug, Clone)]
+pub enum LightVolume {
+    /// A Bevy reflection probe (`LightProbe` + `EnvironmentMapLight`): the meshes inside a cube
+    /// of this edge length (world units) centred on the probe and aligned with the world axes
+    /// (the cubemap is captured along them). Meshes in several volumes blend them by Bevy's
+    /// rules (at most 8 per view).
+    ///
+    /// Bevy 0.19 disables reflection probes on adapters without texture binding arrays
+    /// (WebGL 2, many mobile GPUs, Mesa's lavapipe); there the light falls back to
+    /// [`LightVolume::Cameras`], with a warning.
+    Cube(f32),
+    /// The cameras' `EnvironmentMapLight` (no volume, no parallax correction): every mesh a
+    /// camera renders, captures included. A camera takes the nearest such probe, in place of
+    /// an `EnvironmentMapLight` of its own (a sky's), which it gets back when no such probe is
+    /// left. The probe's cubemap shows the sky too, so nothing of the sky's light is lost.
+    Cameras,
+}
+
+impl ProbeLight {
+    /// Why these settings cannot light anything, if they cannot.
+    pub fn validate(&self) -> Result<(), String> {
+        if let LightVolume::Cube(size) = self.volume
+            && !(size.is_finite() && size > 0.0)
+        {
+            return Err(format!("cube size {size} must be finite and > 0"));
+        }
+        if !(self.intensity.is_finite() && self.intensity >= 0.0) {
+            return Err(format!("intensity {} must be finite and >= 0", self.intensity));
+        }
+        if !self.falloff.cmpge(Vec3::ZERO).all() || !self.falloff.cmple(Vec3::ONE).all() {
+            return Err(format!("falloff {} must be within 0..=1 on each axis", self.falloff));
+        }
+        if let Some(p) = self.parallax
+            && !(p.is_finite() && p.cmpgt(Vec3::ZERO).all())
+        {
+            return Err(format!("parallax box {p} must be finite and > 0 on each axis"));
+        }
+        Ok(())
+    }
+}
+
+/// Filter passes of probe lights, for stats panels, tests and benchmarks.
+#[derive(Resource, Default, Debug, Clone, Reflect)]
+#[reflect(Resource, Default, Debug, Clone)]
+pub struct LightStats {
+    /// Probe lights alive.
+    pub lights: u32,
+    /// Filter passes requested this frame (they run in this frame's render).
+    pub filtering: u32,
+    /// Filter passes requested and seen to run since startup (in the render world).
+    pub filtered: u64,
+}
+
+/// On a probe with a [`ProbeLight`] whose light-probe entity exists.
+#[derive(Component, Clone, Copy, Debug)]
+struct LitBy;
+
+/// Frames a rewritten face waits for the rest of its cubemap before the light is filtered
+/// anyway.
+pub const MAX_FILTER_DELAY: u32 = 6;
+
+/// On a light-probe entity: whom it lights for.
+#[derive(Component, Debug)]
+struct ProbeLightState {
+    probe: Entity,
+    /// The faces the probe rendered in the previous frame (in its cubemap now).
+    rendered_last: [bool; 6],
+    /// Faces rewritten since the last filter pass was owed.
+    unfiltered: [bool; 6],
+    /// Frames since the first of them.
+    waiting: u32,
+    /// The light's Bevy components follow the current settings.
+    configured: bool,
+    /// Lighting through the cameras' environment maps ([`LightVolume::Cameras`]).
+    cameras: bool,
+    /// Valid settings and a cubemap: the light shines.
+    lit: bool,
+    /// The probe's last finite position.
+    position: Vec3,
+}
+
+/// Adds [`ProbeLight`]; added by [`PrismPlugin`](crate::PrismPlugin).
+pub struct ProbeLightPlugin;
+
+impl Plugin for ProbeLightPlugin {
+    fn build(&self, app: &mut App) {
+        let log = FilterLog::default();
+        app.register_type::<ProbeLight>()
+            .register_type::<LightStats>()
+            .init_resource::<LightStats>()
+            .insert_resource(log.clone())
+            .add_systems(
+                PostUpdate,
+                (despawn_orphans, spawn_lights, update_lights, filter::run_filters, cameras::light_cameras)
+                    .chain()
+                    .after(ProbeSystems::Update)
+                    .before(VisibilitySystems::CheckVisibility),
+            );
+        if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
+            render_app
+                .insert_resource(log)
+                // Right after Bevy's filter: what its query saw is what ran.
+                .add_systems(
+                    Render,
+                    filter::log_filter_passes
+                        .after(bevy::pbr::generate::filtering_system)
+                        .before(RenderSystems::Render),
+                );
+        }
+    }
+}
+
+/// Removes the light of a probe that lost its [`ProbeLight`] or was despawned.
+fn despawn_orphans(
+    mut commands: Commands,
+    lights: Query<(Entity, &ProbeLightState)>,
+    probes: Query<(), With<ProbeLight>>,
+) {
+    for (light, state) in &lights {
+        if probes.get(state.probe).is_err() {
+            commands.entity(light).despawn();
+            if let Ok(mut probe) = commands.get_entity(state.probe) {
+                probe.try_remove::<LitBy>();
+            }
+        }
+    }
+}
+
+/// Gives each new [`ProbeLight`] its light-probe entity (lit once its cubemap exists).
+fn spawn_lights(mut commands: Commands, probes: Query<Entity, (With<ProbeLight>, Without<LitBy>)>) {
+    for probe in &probes {
+        commands.spawn((
+            Name::new("probe light"),
+            LightProbe::default(),
+            Visibility::Hidden,
+            ProbeLightState {
+                probe,
+                rendered_last: [false; 6],
+                unfiltered: [false; 6],
+                waiting: 0,
+                configured: false,
+                cameras: false,
+                lit: false,
+                position: Vec3::ZERO,
+            },
+        ));
+        commands.entity(probe).insert(LitBy);
+    }
+}
+
+type LightItem<'a> = (
+    Entity,
+    &'a mut ProbeLightState,
+    &'a mut Transform,
+    &'a mut GlobalTransform,
+    &'a mut Visibility,
+    Option<&'a mut EnvironmentMapLight>,
+    Option<&'a mut EnvironmentFilter>,
+);
+
+/// Places each light on its probe, (re)makes its filter targets when the cubemap changes size,
+/// and owes a filter pass for the frame after the cubemap was written.
+#[allow(clippy::type_complexity)]
+fn update_lights(
+    mut commands: Commands,
+    mut images: ResMut<Assets<Image>>,
+    mut stats: ResMut<LightStats>,
+    probes: Query<
+        (
+            Ref<ProbeLight>,
+            &GlobalTransform,
+            Option<&ProbeCubemap>,
+            Option<&ProbeSchedule>,
+            Option<&ProbeSky>,
+            Option<Ref<RenderLayers>>,
+            Has<BakedCubemap>,
+        ),
+        Without<ProbeLightState>,
+    >,
+    mut lights: Query<LightItem>,
+    device: Res<RenderDevice>,
+    mut probes_supported: Local<Option<bool>>,
+) {
+    let probes_supported = probes_supported.get_or_insert_with(|| reflection_probes_supported(&device));
+    stats.lights = 0;
+    for (light, mut state, mut transform, mut global, mut visibility, env, filter) in &mut lights {
+        let Ok((settings, probe_global, cube, schedule, sky, layers, baked)) = probes.get(state.probe) else {
+            continue;
+        };
+        stats.lights += 1;
+        let valid = settings.validate();
+        if let Err(why) = &valid
+            && settings.is_changed()
+        {
+            warn!("ProbeLight on {}: {why}; the probe lights nothing", state.probe);
+        }
+        let translation = probe_global.translation();
+        state.lit = false;
+        let (Ok(()), Some(cube)) = (valid, cube) else {
+            visibility.set_if_neq(Visibility::Hidden);
+            continue;
+        };
+        let size = match settings.volume {
+            LightVolume::Cube(size) if *probes_supported => Some(size),
+            LightVolume::Cube(_) => {
+                if settings.is_changed() {
+                    warn!(
+                        "ProbeLight on {}: this adapter has no texture binding arrays, so Bevy 0.19 \
+                         disables reflection probes; lighting through the cameras instead",
+                        state.probe
+                    );
+                }
+                None
+            }
+            LightVolume::Cameras => None,
+        };
+        if translation.is_finite() {
+            state.position = translation;
+            // World-aligned: the cubemap is captured along the world axes, and Bevy's lookup
+            // goes through the light's transform. Set the global transform too, so the light
+            // is where the probe is in this frame's visibility and extraction.
+            let placed =
+                Transform::from_translation(translation).with_scale(Vec3::splat(size.unwrap_or(1.0)));
+            transform.set_if_neq(placed);
+            global.set_if_neq(GlobalTransform::from(placed));
+        }
+        let mut entity = commands.entity(light);
+        if !state.configured || settings.is_changed() || layers.as_ref().is_some_and(|l| l.is_changed()) {
+            if let Some(size) = size {
+                entity.insert((
+                    LightProbe { falloff: settings.falloff },
+                    match settings.parallax {
+                        None => ParallaxCorrection::None,
+                        Some(half) => ParallaxCorrection::Custom(half / size),
+                    },
+                    layers.map_or_else(RenderLayers::default, |l| (*l).clone()),
+                ));
+            } else {
+                entity.remove::<(LightProbe, ParallaxCorrection)>();
+            }
+            state.cameras = size.is_none();
+            state.configured = true;
+        }
+        state.lit = true;
+        let intensity = settings.intensity / sky.map_or(1.0, |s| s.exposure).max(f32::MIN_POSITIVE);
+
+        let rewritten =
+            std::mem::replace(&mut state.rendered_last, schedule.map_or([false; 6], |s| s.rendering));
+        for (unfiltered, rewritten) in state.unfiltered.iter_mut().zip(rewritten) {
+            *unfiltered |= rewritten;
+        }
+        let mut refilter = false;
+        if state.unfiltered.contains(&true) {
+            state.waiting += 1;
+            // One pass per refreshed cubemap: once every needed face was rewritten (a budget
+            // spreads a probe's faces over frames), or when the first has waited long enough.
+            let complete = (0..6).all(|f| state.unfiltered[f] || schedule.is_some_and(|s| !s.needed(f)));
+            if complete || state.waiting >= MAX_FILTER_DELAY {
+                refilter = true;
+                state.unfiltered = [false; 6];
+                state.waiting = 0;
+            }
+        }
+        match filter {
+            Some(mut filter) if filter.source == cube.image => {
+                filter.pending |= refilter;
+                if let Some(mut env) = env
+                    && env.intensity != intensity
+                {
+                    env.intensity = intensity;
+                }
+            }
+            previous => {
+                let (light, targets) =
+                    filter::filtered_light(&mut images, cube.image.clone(), cube.resolution, intensity);
+                // A cubemap captured before (a new size, a baked file, a light added late)
+                // needs filtering; a fresh one is black, as the new targets are.
+                let captured = previous.is_some()
+                    || baked
+                    || schedule.is_some_and(|s| s.captures.iter().any(|&c| c > 0));
+                entity.insert((light, EnvironmentFilter { pending: captured, once: false, ..targets }));
+            }
+        }
+        visibility.set_if_neq(Visibility::Inherited);
+    }
+}
+
+/// Whether Bevy 0.19 renders reflection probes on this device: it needs texture binding
+/// arrays with non-uniform indexing and room for 8 probes beyond the material's own 16 textures
+/// (`bevy_pbr::light_probe::binding_arrays_are_usable`; its Adreno ≤ 610 exclusion is left
+/// out, where Bevy also draws nothing).
+fn reflection_probes_supported(device: &RenderDevice) -> bool {
+    let needed = 16 + bevy::pbr::MAX_VIEW_LIGHT_PROBES as u32;
+    device.features().contains(
+        WgpuFeatures::TEXTURE_BINDING_ARRAY
+            | WgpuFeatures::SAMPLED_TEXTURE_AND_STORAGE_BUFFER_ARRAY_NON_UNIFORM_INDEXING,
+    ) && device.limits().max_binding_array_elements_per_shader_stage >= needed
+        && device.limits().max_binding_array_sampler_elements_per_shader_stage >= needed
+}
