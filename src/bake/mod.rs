@@ -17,7 +17,7 @@ use std::path::PathBuf;
 use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 
-use crate::probe::{ProbeCubemap, ProbeSchedule, ProbeUpdate, ReflectionProbe};
+use crate::probe::{BakedState, ProbeCubemap, ProbeSchedule, ProbeUpdate, ReflectionProbe};
 
 /// On a [`ReflectionProbe`]: write its cubemap to `path` as KTX2 once it is captured (see the
 /// module docs); a [`ProbeBaked`] message follows.
@@ -78,13 +78,17 @@ impl Plugin for BakePlugin {
 #[allow(clippy::type_complexity)]
 fn start_bakes(
     mut commands: Commands,
-    probes: Query<(Entity, &BakeProbe, &ReflectionProbe, &ProbeCubemap, &ProbeSchedule), Without<Baking>>,
-    baked: Query<(), With<crate::probe::BakedCubemap>>,
+    probes: Query<
+        (Entity, &BakeProbe, &ReflectionProbe, &ProbeCubemap, &ProbeSchedule, Option<&BakedState>),
+        Without<Baking>,
+    >,
 ) {
-    for (entity, bake, probe, cube, schedule) in &probes {
+    for (entity, bake, probe, cube, schedule, baked) in &probes {
+        // A probe bound to a baked file holds it as it is; a live one must be captured.
+        let bound = matches!(baked, Some(BakedState::Bound(id)) if *id == cube.image.id());
         let captured = (0..6).all(|f| !schedule.needed(f) || schedule.age[f].is_some_and(|a| a >= 1));
         let converged = probe.update != ProbeUpdate::Once || schedule.ready;
-        if !(baked.contains(entity) || captured && converged) {
+        if !(bound || captured && converged) {
             continue;
         }
         let job = BakeJob { probe: entity, path: bake.path.clone(), size: cube.resolution };
@@ -107,7 +111,7 @@ fn finish_bake(
             if let Some(dir) = job.path.parent() {
                 std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
             }
-            std::fs::write(&job.path, ktx2_cubemap(job.size, &texels))
+            std::fs::write(&job.path, ktx2_cubemap(job.size, &texels)?)
                 .map_err(|e| format!("cannot write {}: {e}", job.path.display()))
         })
         .map(|()| job.size);
@@ -153,11 +157,18 @@ fn tight_rows(data: &[u8], size: u32) -> Result<Vec<u8>, String> {
 }
 
 /// A KTX 2.0 file of an `Rgba16Float` cube with `size`² faces, one mip level, uncompressed:
-/// `texels` are the six faces in layer order, rows top to bottom, tightly packed.
-pub fn ktx2_cubemap(size: u32, texels: &[u8]) -> Vec<u8> {
+/// `texels` are the six faces in layer order, rows top to bottom, tightly packed (an error if
+/// their length is not six faces of that size).
+pub fn ktx2_cubemap(size: u32, texels: &[u8]) -> Result<Vec<u8>, String> {
     const IDENTIFIER: [u8; 12] = [0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A];
     const VK_FORMAT_R16G16B16A16_SFLOAT: u32 = 97;
-    assert_eq!(texels.len(), size as usize * size as usize * TEXEL * 6, "six {size}² faces");
+    let expected = size as usize * size as usize * TEXEL * 6;
+    if size == 0 || texels.len() != expected {
+        return Err(format!(
+            "{} bytes are not six {size}² Rgba16Float faces ({expected} bytes)",
+            texels.len()
+        ));
+    }
     let u32s = |out: &mut Vec<u8>, values: &[u32]| values.iter().for_each(|v| out.extend(v.to_le_bytes()));
 
     // Basic data format descriptor: RGBSDA colour model, BT.709 primaries, linear transfer,
@@ -189,7 +200,7 @@ pub fn ktx2_cubemap(size: u32, texels: &[u8]) -> Vec<u8> {
     out.extend(dfd);
     out.resize(data_offset, 0);
     out.extend(texels);
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -203,7 +214,8 @@ mod tests {
     fn bevy_reads_the_cubemap_back() {
         let size = 4u32;
         let texels: Vec<u8> = (0..size * size * 6 * 8).map(|i| (i * 7 % 251) as u8).collect();
-        let file = ktx2_cubemap(size, &texels);
+        let file = ktx2_cubemap(size, &texels).unwrap();
+        assert!(ktx2_cubemap(size, &texels[1..]).is_err());
         let image = read_ktx2(&file).unwrap();
         assert_eq!(crate::probe::check_cubemap(&image), Ok(size));
         assert_eq!(image.texture_descriptor.format, TextureFormat::Rgba16Float);

@@ -29,23 +29,48 @@ const IRRADIANCE_SIZE: u32 = 32;
 pub(super) struct EnvironmentFilter {
     /// The cubemap filtered.
     pub(super) source: Handle<Image>,
+    /// Face size of the maps (and of `source`).
+    pub(super) size: u32,
     /// Frame the targets were made in (the render world has them one frame later); `None`
     /// until this module first sees the entity.
     pub(super) targets_frame: Option<u32>,
     /// A filter pass is owed.
     pub(super) pending: bool,
-    /// A filter pass was requested and not yet seen to run.
-    pub(super) requested: bool,
+    /// The frame a filter pass was requested in, until it is seen to run.
+    pub(super) requested: Option<u32>,
     /// Despawn the entity once its pass ran and none is owed (a sky's one-off filter).
     pub(super) once: bool,
     /// Bevy has seen the filter once: see [`run_filters`].
     pub(super) primed: bool,
+    /// A one-off filter with [`Replaces`] that ran: its light is ready to take over.
+    pub(super) done: bool,
 }
 
-/// Main entities of the probe lights whose filter ran, written by the render world and read
-/// (and emptied) by the main world.
+impl EnvironmentFilter {
+    /// A one-off filter of `source` (`size`² faces) into new maps: one pass owed.
+    pub(super) fn new(source: Handle<Image>, size: u32) -> Self {
+        Self {
+            source,
+            size,
+            targets_frame: None,
+            pending: true,
+            requested: None,
+            once: true,
+            primed: false,
+            done: false,
+        }
+    }
+}
+
+/// On a one-off filter entity whose maps a probe light takes over once they are filtered (its
+/// probe's cubemap changed size; the light's old maps stay lit until then).
+#[derive(Component, Clone, Copy, Debug)]
+pub(super) struct Replaces;
+
+/// Main entities whose filter pass ran, with the frame it ran in, written by the render world
+/// and read (and emptied) by the main world.
 #[derive(Resource, Clone, Default)]
-pub(super) struct FilterLog(Arc<Mutex<Vec<Entity>>>);
+pub(super) struct FilterLog(Arc<Mutex<Vec<(Entity, u32)>>>);
 
 /// Requests owed filter passes (for the frame after their targets exist), notices passes Bevy
 /// skipped (pipelines still compiling, images not on the GPU yet) and owes them again, and
@@ -65,41 +90,47 @@ pub(super) fn run_filters(
         &mut EnvironmentFilter,
         &EnvironmentMapLight,
         Has<GeneratedEnvironmentMapLight>,
+        Has<Replaces>,
     )>,
 ) {
-    let ran: Vec<Entity> = std::mem::take(&mut *log.0.lock().unwrap());
+    let ran: Vec<(Entity, u32)> = std::mem::take(&mut *log.0.lock().unwrap());
     stats.filtering = 0;
-    for (entity, mut filter, light, generating) in &mut filters {
+    for (entity, mut filter, light, generating, replaces) in &mut filters {
         let made = *filter.targets_frame.get_or_insert(frame.0);
-        if filter.requested {
-            filter.requested = false;
-            if ran.contains(&entity) {
+        if let Some(at) = filter.requested {
+            if ran.iter().any(|&(e, f)| e == entity && f >= at) {
+                filter.requested = None;
                 stats.filtered += 1;
-            } else {
+            } else if frame.0 >= at + 2 {
+                // The render world answers within two frames (one more with pipelined
+                // rendering): Bevy skipped the pass.
+                filter.requested = None;
                 filter.pending = true;
             }
         }
+        let generated = GeneratedEnvironmentMapLight {
+            environment_map: filter.source.clone(),
+            intensity: light.intensity,
+            rotation: light.rotation,
+            ..default()
+        };
         let ready = frame.0 > made;
         if ready && !filter.primed {
             filter.primed = true;
-            commands.entity(entity).insert(GeneratedEnvironmentMapLight {
-                environment_map: filter.source.clone(),
-                intensity: light.intensity,
-                rotation: light.rotation,
-                ..default()
-            });
-        } else if filter.pending && ready {
-            commands.entity(entity).insert(GeneratedEnvironmentMapLight {
-                environment_map: filter.source.clone(),
-                intensity: light.intensity,
-                rotation: light.rotation,
-                ..default()
-            });
+            commands.entity(entity).insert(generated);
+        } else if ready && filter.pending && filter.requested.is_none() {
+            commands.entity(entity).insert(generated);
             filter.pending = false;
-            filter.requested = true;
+            filter.requested = Some(frame.0);
             stats.filtering += 1;
-        } else if filter.once && !filter.pending {
-            commands.entity(entity).despawn();
+        } else if filter.once && !filter.pending && filter.requested.is_none() && filter.primed {
+            if replaces {
+                // A probe light's new targets: `update_lights` takes them over.
+                filter.done = true;
+                commands.entity(entity).try_remove::<GeneratedEnvironmentMapLight>();
+            } else {
+                commands.entity(entity).despawn();
+            }
         } else if generating {
             commands.entity(entity).remove::<GeneratedEnvironmentMapLight>();
         }
@@ -116,17 +147,7 @@ pub(super) fn filtered_light(
 ) -> (EnvironmentMapLight, EnvironmentFilter) {
     let (diffuse_map, specular_map) = filter_targets(images, size);
     let light = EnvironmentMapLight { diffuse_map, specular_map, intensity, ..default() };
-    (
-        light,
-        EnvironmentFilter {
-            source: cube,
-            targets_frame: None,
-            pending: true,
-            requested: false,
-            once: true,
-            primed: false,
-        },
-    )
+    (light, EnvironmentFilter::new(cube, size))
 }
 
 /// An image-based light filtered once from a cubemap by Bevy's GPU filter (GGX-prefiltered
@@ -205,6 +226,7 @@ pub(super) fn log_filter_passes(
     passes: Query<&MainEntity, (With<RenderEnvironmentMap>, With<GeneratorBindGroups>)>,
     pipelines: Option<Res<GeneratorPipelines>>,
     cache: Res<PipelineCache>,
+    frame: Res<FrameCount>,
     log: Res<FilterLog>,
 ) {
     let Some(p) = pipelines else { return };
@@ -212,6 +234,7 @@ pub(super) fn log_filter_passes(
         .iter()
         .all(|&id| cache.get_compute_pipeline(id).is_some());
     if ready && !passes.is_empty() {
-        log.0.lock().unwrap().extend(passes.iter().map(|e| e.id()));
+        // The main world's frame number, extracted by Bevy.
+        log.0.lock().unwrap().extend(passes.iter().map(|e| (e.id(), frame.0)));
     }
 }

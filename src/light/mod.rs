@@ -177,6 +177,10 @@ struct ProbeLightState {
     lit: bool,
     /// The probe's last finite position.
     position: Vec3,
+    /// The filter job making maps for a cubemap of a new size, and that cubemap.
+    swap: Option<(Entity, AssetId<Image>)>,
+    /// A filter pass owed while the job runs.
+    owed: bool,
 }
 
 /// Adds [`ProbeLight`]; added by [`PrismPlugin`](crate::PrismPlugin).
@@ -219,6 +223,9 @@ fn despawn_orphans(
     for (light, state) in &lights {
         if probes.get(state.probe).is_err() {
             commands.entity(light).despawn();
+            if let Some((job, _)) = state.swap {
+                commands.entity(job).despawn();
+            }
             if let Ok(mut probe) = commands.get_entity(state.probe) {
                 probe.try_remove::<LitBy>();
             }
@@ -242,6 +249,8 @@ fn spawn_lights(mut commands: Commands, probes: Query<Entity, (With<ProbeLight>,
                 cameras: false,
                 lit: false,
                 position: Vec3::ZERO,
+                swap: None,
+                owed: false,
             },
         ));
         commands.entity(probe).insert(LitBy);
@@ -256,6 +265,7 @@ type LightItem<'a> = (
     &'a mut Visibility,
     Option<&'a mut EnvironmentMapLight>,
     Option<&'a mut EnvironmentFilter>,
+    Option<&'a RenderLayers>,
 );
 
 /// Places each light on its probe, (re)makes its filter targets when the cubemap changes size,
@@ -272,18 +282,25 @@ fn update_lights(
             Option<&ProbeCubemap>,
             Option<&ProbeSchedule>,
             Option<&ProbeSky>,
-            Option<Ref<RenderLayers>>,
+            Option<&RenderLayers>,
             Has<BakedCubemap>,
         ),
         Without<ProbeLightState>,
     >,
     mut lights: Query<LightItem>,
-    device: Res<RenderDevice>,
+    jobs: Query<
+        (&EnvironmentFilter, &EnvironmentMapLight),
+        (With<filter::Replaces>, Without<ProbeLightState>),
+    >,
+    device: Option<Res<RenderDevice>>,
     mut probes_supported: Local<Option<bool>>,
 ) {
-    let probes_supported = probes_supported.get_or_insert_with(|| reflection_probes_supported(&device));
+    let probes_supported =
+        probes_supported.get_or_insert_with(|| device.is_some_and(|d| reflection_probes_supported(&d)));
     stats.lights = 0;
-    for (light, mut state, mut transform, mut global, mut visibility, env, filter) in &mut lights {
+    for (light, mut state, mut transform, mut global, mut visibility, env, filter, light_layers) in
+        &mut lights
+    {
         let Ok((settings, probe_global, cube, schedule, sky, layers, baked)) = probes.get(state.probe) else {
             continue;
         };
@@ -324,8 +341,10 @@ fn update_lights(
             transform.set_if_neq(placed);
             global.set_if_neq(GlobalTransform::from(placed));
         }
-        let mut entity = commands.entity(light);
-        if !state.configured || settings.is_changed() || layers.as_ref().is_some_and(|l| l.is_changed()) {
+        let wanted_layers = layers.map_or_else(RenderLayers::default, |l| l.clone());
+        if !state.configured || settings.is_changed() || light_layers != Some(&wanted_layers) {
+            let mut entity = commands.entity(light);
+            entity.insert(wanted_layers);
             if let Some(size) = size {
                 entity.insert((
                     LightProbe { falloff: settings.falloff },
@@ -333,7 +352,6 @@ fn update_lights(
                         None => ParallaxCorrection::None,
                         Some(half) => ParallaxCorrection::Custom(half / size),
                     },
-                    layers.map_or_else(RenderLayers::default, |l| (*l).clone()),
                 ));
             } else {
                 entity.remove::<(LightProbe, ParallaxCorrection)>();
@@ -370,15 +388,58 @@ fn update_lights(
                     env.intensity = intensity;
                 }
             }
-            previous => {
-                let (light, targets) =
+            // A new cubemap of the same size: filter it into the same maps.
+            Some(mut filter) if filter.size == cube.resolution => {
+                if let Some((job, _)) = state.swap.take() {
+                    commands.entity(job).despawn();
+                }
+                filter.source = cube.image.clone();
+                filter.pending = true;
+                // Bevy's bind groups of the old cubemap are used once more: prime again.
+                filter.primed = false;
+            }
+            // A new size: the old maps stay lit while the new ones are filtered on a job entity,
+            // then take over (no black frame).
+            Some(_) => match state.swap {
+                Some((job, id)) if id == cube.image.id() => {
+                    state.owed |= refilter;
+                    if let Ok((job_filter, job_light)) = jobs.get(job)
+                        && job_filter.done
+                    {
+                        let light_maps = EnvironmentMapLight { intensity, ..job_light.clone() };
+                        let taken = EnvironmentFilter {
+                            pending: state.owed,
+                            once: false,
+                            ..EnvironmentFilter::new(cube.image.clone(), cube.resolution)
+                        };
+                        commands.entity(light).insert((light_maps, taken));
+                        commands.entity(job).despawn();
+                        state.swap = None;
+                        state.owed = false;
+                    }
+                }
+                previous_job => {
+                    if let Some((job, _)) = previous_job {
+                        commands.entity(job).despawn();
+                    }
+                    let (job_light, job_filter) =
+                        filter::filtered_light(&mut images, cube.image.clone(), cube.resolution, intensity);
+                    let job = commands
+                        .spawn((Name::new("probe light filter"), job_light, job_filter, filter::Replaces))
+                        .id();
+                    state.swap = Some((job, cube.image.id()));
+                    state.owed = false;
+                }
+            },
+            None => {
+                let (maps, targets) =
                     filter::filtered_light(&mut images, cube.image.clone(), cube.resolution, intensity);
-                // A cubemap captured before (a new size, a baked file, a light added late)
-                // needs filtering; a fresh one is black, as the new targets are.
-                let captured = previous.is_some()
-                    || baked
-                    || schedule.is_some_and(|s| s.captures.iter().any(|&c| c > 0));
-                entity.insert((light, EnvironmentFilter { pending: captured, once: false, ..targets }));
+                // A cubemap captured before (a baked file, a light added late) needs
+                // filtering; a fresh one is black, as the new maps are.
+                let captured = baked || schedule.is_some_and(|s| s.captures.iter().any(|&c| c > 0));
+                commands
+                    .entity(light)
+                    .insert((maps, EnvironmentFilter { pending: captured, once: false, ..targets }));
             }
         }
         visibility.set_if_neq(Visibility::Inherited);

@@ -11,7 +11,7 @@ use bevy::asset::LoadState;
 use bevy::prelude::*;
 use bevy::render::render_resource::TextureViewDimension;
 
-use super::{ProbeCapture, ProbeCubemap, ReflectionProbe};
+use super::{ProbeCubemap, ReflectionProbe};
 use crate::cubemap;
 
 /// On a [`ReflectionProbe`]: use this baked cubemap and never capture (see the module docs of
@@ -51,6 +51,9 @@ pub fn check_cubemap(image: &Image) -> Result<u32, String> {
     if d.format != cubemap::FORMAT {
         return Err(format!("format {:?}, not {:?}", d.format, cubemap::FORMAT));
     }
+    if d.mip_level_count == 0 {
+        return Err("no mip level".into());
+    }
     if d.size.height != size || d.size.depth_or_array_layers != 6 || !size.is_power_of_two() {
         return Err(format!(
             "{}×{}×{} texels, not six square power-of-two faces",
@@ -66,17 +69,25 @@ pub fn check_cubemap(image: &Image) -> Result<u32, String> {
 }
 
 /// Binds loaded baked cubemaps, and falls back to live capture (once, with an error) for
-/// files that failed to load or are not probe cubemaps.
+/// files that failed to load or are not probe cubemaps. A baked image that stops being used
+/// stays bound until the live cubemap is captured (the scheduler swaps it then, as after a
+/// change of size), so nothing flashes black.
 pub(super) fn bind_baked(
     mut commands: Commands,
-    mut probes: Query<(Entity, &BakedCubemap, Option<&BakedState>, &ProbeCapture, &mut ProbeCubemap)>,
-    mut unbaked: Query<(Entity, &ProbeCapture, &mut ProbeCubemap), (Without<BakedCubemap>, With<BakedState>)>,
+    mut probes: Query<(Entity, &BakedCubemap, Option<&BakedState>, &mut ProbeCubemap)>,
+    unbaked: Query<Entity, (Without<BakedCubemap>, With<BakedState>)>,
     images: Res<Assets<Image>>,
     server: Res<AssetServer>,
 ) {
-    for (entity, baked, state, capture, mut cubemap) in &mut probes {
+    for (entity, baked, state, mut cubemap) in &mut probes {
         let id = baked.0.id();
-        if state.is_some_and(|s| *s == BakedState::Bound(id) || *s == BakedState::Refused(id)) {
+        // Bound and still bound (a rebuilt capture brings a new live cubemap), or refused.
+        let settled = match state {
+            Some(BakedState::Bound(b)) => *b == id && cubemap.image.id() == id,
+            Some(BakedState::Refused(r)) => *r == id,
+            None => false,
+        };
+        if settled {
             continue;
         }
         let path = baked.0.path().map_or_else(|| format!("{id:?}"), |p| p.to_string());
@@ -93,19 +104,12 @@ pub(super) fn bind_baked(
             }
             Err(why) => {
                 error!("BakedCubemap on {entity}: cannot use {path}: {why}; the probe captures live instead");
-                if cubemap.image != capture.cube {
-                    *cubemap =
-                        ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
-                }
                 commands.entity(entity).insert(BakedState::Refused(id));
             }
         }
     }
     // A BakedCubemap removed: capture live again.
-    for (entity, capture, mut cubemap) in &mut unbaked {
-        if cubemap.image != capture.cube {
-            *cubemap = ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
-        }
+    for entity in &unbaked {
         commands.entity(entity).remove::<BakedState>();
     }
 }

@@ -198,7 +198,11 @@ pub struct SkyboxPlugin;
 
 impl Plugin for SkyboxPlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<EquirectSkybox>().add_systems(PostUpdate, convert_equirect_skyboxes);
+        app.register_type::<EquirectSkybox>().add_systems(
+            PostUpdate,
+            // Before the probes read the scene's sky and the probe lights the cameras' lights.
+            convert_equirect_skyboxes.before(crate::probe::ProbeSystems::Capture),
+        );
     }
 }
 
@@ -242,13 +246,13 @@ fn convert_equirect_skyboxes(
                     );
                 }
                 let size = sky.face_size.max(1).next_power_of_two();
-                let light_cube = (size != cube.texture_descriptor.size.width)
-                    .then(|| equirect_to_cubemap(&source, size).map(|(c, _)| c));
+                let square = size == cube.texture_descriptor.size.width;
                 let cubemap = images.add(cube);
                 let light = sky.environment_light.map(|intensity| {
-                    let light_cube = match light_cube {
-                        Some(c) => images.add(c?),
-                        None => cubemap.clone(),
+                    // Bevy's filter needs power-of-two faces.
+                    let light_cube = match square {
+                        true => cubemap.clone(),
+                        false => images.add(equirect_to_cubemap(&source, size)?.0),
                     };
                     crate::light::environment_light(&mut images, light_cube, size, intensity, Quat::IDENTITY)
                 });

@@ -210,6 +210,22 @@ fn filtering_runs_only_after_the_cubemap_changed() {
         requests.windows(2).all(|w| w[1] - w[0] == 3),
         "filter requests at frames {requests:?}, not every third"
     );
+
+    // A new face size: the old maps stay lit until the new ones are filtered (no black frame),
+    // then the new cubemap's reflection shows.
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().get_mut::<ReflectionProbe>(probe).unwrap().resolution = 32;
+    let pixels = sphere_pixels(&camera);
+    for frame in 0..8 {
+        r.step(1);
+        let view = r.read_main_view().unwrap();
+        let dark = pixels.iter().filter(|&&(x, y)| rgb(view.get(x, y)).max_element() < 0.05).count();
+        assert_eq!(dark, 0, "frame {frame} after the resize: {dark} black pixels on the metal sphere");
+    }
+    assert_eq!(r.world().get::<ProbeCubemap>(probe).unwrap().resolution, 32);
+    let view = r.read_main_view().unwrap();
+    let (compared, bad) = compare_within(&view, &predict, 0.08, 3);
+    assert!(bad.len() * 50 <= compared, "{} of {compared} pixels differ after the resize", bad.len());
 }
 
 /// Bad settings switch the light off with a warning and break nothing: the probe's own
