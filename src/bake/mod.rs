@@ -86,7 +86,7 @@ fn start_bakes(
     for (entity, bake, probe, cube, schedule, baked) in &probes {
         // A probe bound to a baked file holds it as it is; a live one must be captured.
         let bound = matches!(baked, Some(BakedState::Bound(id)) if *id == cube.image.id());
-        let captured = (0..6).all(|f| !schedule.needed(f) || schedule.age[f].is_some_and(|a| a >= 1));
+        let captured = schedule.captured_before();
         let converged = probe.update != ProbeUpdate::Once || schedule.ready;
         if !(bound || captured && converged) {
             continue;

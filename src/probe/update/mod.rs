@@ -144,6 +144,12 @@ impl ProbeSchedule {
         self.demand.is_none_or(|d| d[face] > 0.0)
     }
 
+    /// Whether every needed face was captured in an earlier frame (so the cubemap holds it
+    /// now, whatever renders this frame).
+    pub fn captured_before(&self) -> bool {
+        (0..6).all(|f| !self.needed(f) || self.age[f].is_some_and(|a| a >= 1))
+    }
+
     /// The largest age among the faces that are needed (`None` if one never rendered).
     pub fn staleness(&self) -> Option<u32> {
         (0..6).filter(|&f| self.needed(f)).try_fold(0, |worst, f| self.age[f].map(|a| worst.max(a)))
@@ -372,7 +378,7 @@ fn update_faces(
         // earlier frame (so no view, captures included, ever reads a face not yet rendered).
         let is_baked = matches!(baked.get(entity), Ok(super::BakedState::Bound(_)));
         if cubemap.image != capture.cube && !is_baked {
-            if (0..6).all(|f| !state.needed(f) || state.age[f].is_some_and(|a| a >= 1)) {
+            if state.captured_before() {
                 *cubemap =
                     ProbeCubemap { image: capture.cube.clone(), resolution: capture.settings.resolution };
             } else {
