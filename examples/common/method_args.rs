@@ -24,7 +24,7 @@ pub struct MethodArgs {
     /// Frames the probes capture before the image (default 4)
     #[arg(long)]
     pub bounces: Option<String>,
-    /// Cubemap lookup: centre, or search:L+S (L linear, S secant steps; default search:8+4)
+    /// Cubemap lookup: centre, or search:L+S (L linear, S secant steps; default search:8+8 for mirrors, search:8+4 for glass)
     #[arg(long)]
     pub lookup: Option<String>,
     /// Exit surface of dielectrics: none (one interface), auto (sphere, box or mesh, from the

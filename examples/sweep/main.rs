@@ -78,7 +78,7 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
         Method::seed(height),
         Method::standard(),
         Method {
-            name: "prism default (128², 4 bounces, search 8+4, exit auto, 2 internal, simple captures)"
+            name: "prism default (128², 4 bounces, search 8+8 mirrors / 8+4 glass, exit auto, 2 internal, simple captures)"
                 .into(),
             ..d.clone()
         },
@@ -93,9 +93,9 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     list.push(knob("no dispersion".into(), Method { dispersion: Dispersion::Off, ..d.clone() }));
     let spectral = Dispersion::On(DispersionSampling::Spectral(5));
     list.push(knob("5 spectral samples".into(), Method { dispersion: spectral, ..d.clone() }));
-    list.push(knob("centre lookup".into(), Method { lookup: CubeLookup::Centre, ..d.clone() }));
-    for (l, s) in [(4, 2), (8, 8), (16, 8)] {
-        let lookup = CubeLookup::Search { linear_steps: l, secant_steps: s };
+    list.push(knob("centre lookup".into(), Method { lookup: Some(CubeLookup::Centre), ..d.clone() }));
+    for (l, s) in [(4, 2), (8, 4), (8, 8), (16, 8)] {
+        let lookup = Some(CubeLookup::Search { linear_steps: l, secant_steps: s });
         list.push(knob(format!("search {l}+{s}"), Method { lookup, ..d.clone() }));
     }
     let full = bevy_prism::material::CaptureShading::Full;

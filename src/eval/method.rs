@@ -41,8 +41,9 @@ pub struct Method {
     /// Frames the probes capture before the image is taken: `n` frames give `n` generations
     /// of reflections of reflections (probes see each other's previous frame).
     pub bounces: u32,
-    /// How rays find their cubemap texel.
-    pub lookup: CubeLookup,
+    /// How rays find their cubemap texel (`None`: each material's default,
+    /// [`CubeLookup::mirror`] for mirrors and [`CubeLookup::default`] for glass).
+    pub lookup: Option<CubeLookup>,
     /// How refracted light leaves dielectrics ([`ExitSurface::Auto`]: the cheapest exact model
     /// for each mesh).
     pub exit: ExitSurface,
@@ -67,7 +68,7 @@ impl Default for Method {
             fresnel: FresnelModel::Exact,
             dispersion: Dispersion::On(DispersionSampling::PerChannel),
             bounces: 4,
-            lookup: CubeLookup::default(),
+            lookup: None,
             exit: ExitSurface::Auto,
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
             capture_shading: CaptureShading::Simplified,
@@ -84,7 +85,7 @@ impl Method {
         Self {
             resolution: Some(full_resolution.next_power_of_two()),
             fresnel: FresnelModel::Ratio,
-            lookup: CubeLookup::Centre,
+            lookup: Some(CubeLookup::Centre),
             exit: ExitSurface::None,
             name: "seed report".into(),
             ..Self::default()
@@ -155,7 +156,7 @@ impl Method {
                 }
             }
             "--dispersion" => self.dispersion = parse_dispersion(value)?,
-            "--lookup" => self.lookup = parse_lookup(value)?,
+            "--lookup" => self.lookup = Some(parse_lookup(value)?),
             "--exit" => {
                 self.exit = match value {
                     "none" => ExitSurface::None,
@@ -218,11 +219,14 @@ pub fn exit_name(e: ExitSurface) -> &'static str {
     }
 }
 
-/// `centre` or `search:L+S`.
-pub fn lookup_name(l: CubeLookup) -> String {
+/// `centre` or `search:L+S`; `default` for the materials' own.
+pub fn lookup_name(l: Option<CubeLookup>) -> String {
     match l {
-        CubeLookup::Centre => "centre".into(),
-        CubeLookup::Search { linear_steps, secant_steps } => format!("search:{linear_steps}+{secant_steps}"),
+        None => "default".into(),
+        Some(CubeLookup::Centre) => "centre".into(),
+        Some(CubeLookup::Search { linear_steps, secant_steps }) => {
+            format!("search:{linear_steps}+{secant_steps}")
+        }
     }
 }
 
@@ -271,20 +275,20 @@ mod tests {
         assert!(m.set_option("--dispersion", "spectral:5").unwrap());
         assert!(m.set_option("--bounces", "1").unwrap());
         assert!(!m.set_option("--out", "x.png").unwrap());
-        assert_eq!(m.label(), "prism 64² schlick spectral:5 1b search:8+4 exit:auto+2");
+        assert_eq!(m.label(), "prism 64² schlick spectral:5 1b default exit:auto+2");
         assert!(m.set_option("--dispersion", "spectral:12").unwrap_err().contains("spectral:12"));
         assert!(m.set_option("--resolution", "0").unwrap_err().contains("--resolution"));
         assert!(m.set_option("--near", "-1").unwrap_err().contains("--near"));
         assert!(m.set_option("--near", "0.2").unwrap());
-        assert_eq!(m.label(), "prism 64² near 0.2 schlick spectral:5 1b search:8+4 exit:auto+2");
+        assert_eq!(m.label(), "prism 64² near 0.2 schlick spectral:5 1b default exit:auto+2");
         assert!(m.set_option("--exit", "none").unwrap());
         assert!(m.set_option("--internal-bounces", "3").unwrap());
         assert_eq!((m.exit, m.internal_bounces), (ExitSurface::None, 3));
         assert!(m.set_option("--internal-bounces", "9").unwrap_err().contains("0..=8"));
         assert!(m.set_option("--lookup", "centre").unwrap());
-        assert_eq!(m.lookup, CubeLookup::Centre);
+        assert_eq!(m.lookup, Some(CubeLookup::Centre));
         assert!(m.set_option("--lookup", "search:16+8").unwrap());
-        assert_eq!(m.lookup, CubeLookup::Search { linear_steps: 16, secant_steps: 8 });
+        assert_eq!(m.lookup, Some(CubeLookup::Search { linear_steps: 16, secant_steps: 8 }));
         assert!(m.set_option("--capture", "full").unwrap());
         assert!(m.label().ends_with(" capture:full"), "{}", m.label());
         assert!(m.set_option("--capture", "some").unwrap_err().contains("simple or full"));

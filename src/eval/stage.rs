@@ -223,12 +223,15 @@ fn emissive(c: [f32; 3]) -> StandardMaterial {
 fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
     let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
     match m {
-        MaterialDesc::Mirror { tint } => RefractiveMaterial {
-            tint: rgb(tint),
-            fresnel: method.fresnel,
-            lookup: method.lookup,
-            ..RefractiveMaterial::mirror()
-        },
+        MaterialDesc::Mirror { tint } => {
+            let mirror = RefractiveMaterial::mirror();
+            RefractiveMaterial {
+                tint: rgb(tint),
+                fresnel: method.fresnel,
+                lookup: method.lookup.unwrap_or(mirror.lookup),
+                ..mirror
+            }
+        }
         MaterialDesc::Dielectric { ior, abbe, tint } => {
             let (abbe, dispersion) = match (abbe, method.dispersion) {
                 (Some(v), Dispersion::On(sampling)) => (*v, sampling),
@@ -240,7 +243,7 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
                 dispersion,
                 tint: rgb(tint),
                 fresnel: method.fresnel,
-                lookup: method.lookup,
+                lookup: method.lookup.unwrap_or_default(),
                 exit: method.exit,
                 internal_bounces: method.internal_bounces,
                 ..RefractiveMaterial::glass()

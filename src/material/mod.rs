@@ -161,9 +161,10 @@ pub struct RefractiveMaterial {
     /// sphere, its diameter. Only used for absorption.
     pub thickness: f32,
     /// How reflected and refracted rays find their texel in the cubemap: by direction from
-    /// the probe centre, or by searching the cubemap's distances along the ray (the default;
-    /// see [`CubeLookup`]). A search needs a probe's cubemap: with an `environment` of your
-    /// own it falls back to the centre lookup.
+    /// the probe centre, or by searching the cubemap's distances along the ray (the default:
+    /// [`CubeLookup::default`], and [`CubeLookup::mirror`] for [`mirror`](Self::mirror); see
+    /// [`CubeLookup`]). A search needs a probe's cubemap: with an `environment` of your own it
+    /// falls back to the centre lookup.
     pub lookup: CubeLookup,
     /// How refracted light leaves the object (see [`ExitSurface`]); [`ExitSurface::Auto`]
     /// (the default) lets the plugin pick the cheapest exact model for the entity's mesh.
@@ -208,7 +209,7 @@ impl Default for RefractiveMaterial {
 }
 
 impl RefractiveMaterial {
-    /// A perfect mirror (reflectance 1, no tint).
+    /// A perfect mirror (reflectance 1, no tint), searching with [`CubeLookup::mirror`].
     pub fn mirror() -> Self {
         Self {
             base_color: Color::WHITE,
@@ -222,7 +223,7 @@ impl RefractiveMaterial {
             attenuation_color: Color::WHITE,
             attenuation_distance: f32::INFINITY,
             thickness: 1.0,
-            lookup: CubeLookup::default(),
+            lookup: CubeLookup::mirror(),
             exit: ExitSurface::Auto,
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
             exit_resolved: ExitSurface::None,
@@ -238,7 +239,7 @@ impl RefractiveMaterial {
 
     /// Schott N-BK7 crown glass: `n_d = 1.5168`, `V_d = 64.17`.
     pub fn glass() -> Self {
-        Self { reflectance: 0.0, ior: 1.5168, abbe: 64.17, ..Self::mirror() }
+        Self { reflectance: 0.0, ior: 1.5168, abbe: 64.17, lookup: CubeLookup::default(), ..Self::mirror() }
     }
 
     /// Water at 20 °C: `n_d = 1.3334`, `V_d = 55.6`.

@@ -43,9 +43,16 @@ pub enum CubeLookup {
 /// Most linear or secant steps a search may take.
 pub const MAX_SEARCH_STEPS: u32 = 64;
 
-/// Steps `(linear, secant)` of the default search, chosen on the accuracy chart (see the
-/// README); also what an exit map is searched with when the environment is not.
+/// Steps `(linear, secant)` of the default search (glass, and every material but
+/// [`CubeLookup::mirror`]'s), chosen on the accuracy chart (see the README); also what an exit
+/// map is searched with when the environment is not.
 pub const DEFAULT_SEARCH_STEPS: (u32, u32) = (8, 4);
+
+/// Steps `(linear, secant)` of a mirror's default search ([`CubeLookup::mirror`]): a mirror
+/// shows everything it reflects sharply, so four more secant steps than glass pay off there
+/// (on the 2026-12-16 chart they lowered every mirror scene's FLIP, facing_mirrors' most,
+/// 0.137 → 0.126, at no cost above the timing noise; glass gained nothing from them).
+pub const MIRROR_SEARCH_STEPS: (u32, u32) = (8, 8);
 
 impl Default for CubeLookup {
     /// The default search, [`DEFAULT_SEARCH_STEPS`].
@@ -56,6 +63,13 @@ impl Default for CubeLookup {
 }
 
 impl CubeLookup {
+    /// The default search of a mirror, [`MIRROR_SEARCH_STEPS`] (what
+    /// [`RefractiveMaterial::mirror`](crate::RefractiveMaterial::mirror) sets).
+    pub fn mirror() -> Self {
+        let (linear_steps, secant_steps) = MIRROR_SEARCH_STEPS;
+        CubeLookup::Search { linear_steps, secant_steps }
+    }
+
     /// The lookup with step counts inside `1..=MAX_SEARCH_STEPS` linear and
     /// `0..=MAX_SEARCH_STEPS` secant, and a message if they had to change.
     pub fn sanitized(self) -> (Self, Option<String>) {

@@ -172,6 +172,34 @@ fn glass_sphere_inverts_the_wall_as_ray_tracing_does() {
     assert!(single > 0.6, "one interface: only {:.1} % of them wrong", single * 100.0);
 }
 
+/// A strongly dispersive glass ball (Abbe 5: the channels part by several degrees) before the
+/// checker wall: each channel's image through both surfaces lies where exact tracing of that
+/// channel's rays puts it, though the shader searches only the middle wavelength's rays and
+/// starts the others' from its hits (`optics::lookup::Guided`).
+#[test]
+fn dispersion_through_both_surfaces_lands_where_each_channel_traces() {
+    let wall = checker_wall(1.5, 0.1, 60);
+    let (centre, radius) = (Vec3::ZERO, 0.5);
+    let interior = SphereInterior { centre, radius };
+    let entry =
+        |o: Vec3, d: Vec3| hit_sphere(o, d, centre, radius).map(|t| (t, (o + d * t - centre) / radius));
+    let material = RefractiveMaterial { abbe: 5.0, ..glass(1.5, ExitSurface::Auto) };
+    let optics = material.optics();
+    let plain = glass(1.5, ExitSurface::Auto).optics();
+    let (_, view, camera) =
+        render(&wall, sphere(radius), Transform::IDENTITY, material, Vec3::new(0.0, 0.0, 2.5));
+    assert_eq!(bad_texels(&view), (0, 0));
+    let through = predict(&wall, &interior, entry, &optics, &camera, Vec3::ZERO);
+    let (share, n) = off(&view, &through, 0.08);
+    assert!(n > 2000 && share < 0.05, "{:.1} % of {n} pixels off", share * 100.0);
+    let without = predict(&wall, &interior, entry, &plain, &camera, Vec3::ZERO);
+    let (wrong, telling) = wrong_where_it_matters(&view, &through, &without, 0.08);
+    // Measured: 84 telling pixels (the ball shows the wall inverted and small), none wrong,
+    // none of the 8,464 off (a ball without dispersion differs on all of them, by their choice).
+    assert!(telling > 50, "only {telling} pixels show the dispersion");
+    assert!(wrong < 0.15, "{:.1} % of the {telling} pixels that show dispersion wrong", wrong * 100.0);
+}
+
 /// A tilted glass slab shows the wall behind it displaced in parallel, undistorted, by the
 /// offset of two parallel refractions.
 #[test]

@@ -463,7 +463,8 @@ fn captures_draw_simplified_materials() {
         let mut want = vec![glass, mirror];
         want.sort();
         assert_eq!(main_entities, want, "{shading:?}: the main view draws the objects themselves");
-        assert!(main.iter().all(|d| d.1 == CubeLookup::default()), "{main:?}");
+        let preset = |is_mirror: bool| if is_mirror { CubeLookup::mirror() } else { CubeLookup::default() };
+        assert!(main.iter().all(|d| d.1 == preset(d.3)), "{main:?}");
         // Each probe sees the other object (its own is excluded).
         assert!(captures.iter().any(|d| d.3) && captures.iter().any(|d| !d.3), "{captures:?}");
         for (e, lookup, bounces, is_mirror) in captures {
@@ -475,7 +476,7 @@ fn captures_draw_simplified_materials() {
                 }
                 CaptureShading::Full => {
                     assert!(e == glass || e == mirror, "captures draw the objects themselves, not {e}");
-                    assert_eq!(lookup, CubeLookup::default());
+                    assert_eq!(lookup, preset(is_mirror));
                 }
             }
         }
