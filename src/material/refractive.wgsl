@@ -118,25 +118,37 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
         let o_local = (local_from_world * vec4(o, 1.0)).xyz;
         let d_local = normalize((local_from_world * vec4(d, 0.0)).xyz);
         let e = exit_local(o_local, d_local);
-        if !e.ok {
-            // No exit (a degenerate proxy): the ray goes on as if the object were not there.
-            return out + weight * radiance(o, d, throughput * carried(weight));
-        }
-        let p = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
-#ifdef PRISM_ABSORPTION
-        weight *= exp(-material.absorption.xyz * length(p - o));
-#endif
-        let outward = normalize(normal_to_world * e.normal);
-        // optics::exit::InnerPath::split
-        let inner = reflect(d, -outward);
-        let t = refract(d, -outward, ior);
+        // The ray this exit looks up: the transmitted one, or, with no exit (a degenerate
+        // proxy), the ray going on as if the object were not there. One lookup per exit in the
+        // code: software rasterisers run every branch, so each search written costs a search.
+        var ray_o = o;
+        var ray_d = d;
+        var share = 1.0;
         var f = 1.0;
-        if dot(t, t) > 0.0 {
-            f = optics::fresnel(dot(d, outward), ior, 1.0);
-            out += weight * (1.0 - f) * radiance(p, t, throughput * carried(weight) * (1.0 - f));
+        var inner = d;
+        if e.ok {
+            ray_o = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
+#ifdef PRISM_ABSORPTION
+            weight *= exp(-material.absorption.xyz * length(ray_o - o));
+#endif
+            let outward = normalize(normal_to_world * e.normal);
+            // optics::exit::InnerPath::split
+            inner = reflect(d, -outward);
+            ray_d = refract(d, -outward, ior);
+            share = 0.0;
+            if dot(ray_d, ray_d) > 0.0 {
+                f = optics::fresnel(dot(d, outward), ior, 1.0);
+                share = 1.0 - f;
+            }
+        }
+        if share > 0.0 {
+            out += weight * share * radiance(ray_o, ray_d, throughput * carried(weight) * share);
+        }
+        if !e.ok {
+            return out;
         }
         weight *= f;
-        o = p;
+        o = ray_o;
         d = inner;
     }
     return out;
@@ -174,8 +186,13 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
         let weight = material.samples[i].xyz;
         let ior = material.samples[i].w;
 #ifdef PRISM_HAS_EXIT
+        // The light that goes inside: refracted here, or (the eye inside: this point is an
+        // exit) reflected here. One inner path per sample in the code, for the reason above.
+        var start = reflect(incident, n);
+        var bounces = max(#{PRISM_BOUNCES}u, 1u) - 1u;
+        var into = 0.0;
+        var light = vec3(0.0);
         if inside {
-            // The eye is inside: this point is an exit; what reflects stays inside.
             let outward = -n;
             let t_out = refract(incident, n, ior);
             let leaves = dot(t_out, t_out) > 0.0;
@@ -184,15 +201,25 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
                 f = optics::fresnel(dot(incident, outward), ior, 1.0);
             }
             f = material.reflectance + (1.0 - material.reflectance) * f;
-            var leaving = vec3(0.0);
             if leaves {
-                leaving = radiance(position, t_out, 1.0 - f);
+                light = (1.0 - f) * radiance(position, t_out, 1.0 - f);
             }
-            let staying = inner_radiance(position, reflect(incident, n), ior, max(#{PRISM_BOUNCES}u, 1u) - 1u, f, in.instance_index);
-            refracted += weight * ((1.0 - f) * leaving + f * staying);
-            continue;
+            into = f;
+        } else {
+            // WGSL refract returns the zero vector on total internal reflection.
+            let t = refract(incident, n, 1.0 / ior);
+            if dot(t, t) == 0.0 {
+                reflect_weight += weight;
+                continue;
+            }
+            let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, 1.0, ior);
+            reflect_weight += weight * f;
+            start = t;
+            bounces = #{PRISM_BOUNCES}u;
+            into = 1.0 - f;
         }
-#endif
+        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, in.instance_index));
+#else
         let n_i = select(1.0, ior, inside);
         let n_t = select(ior, 1.0, inside);
         // WGSL refract returns the zero vector on total internal reflection.
@@ -203,9 +230,6 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
         }
         let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, n_i, n_t);
         reflect_weight += weight * f;
-#ifdef PRISM_HAS_EXIT
-        let light = inner_radiance(position, t, ior, #{PRISM_BOUNCES}u, 1.0 - f, in.instance_index);
-#else
         var light = radiance(position, t, 1.0 - f);
 #ifdef PRISM_ABSORPTION
         if !inside {
@@ -213,8 +237,8 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
             light *= exp(-material.absorption.xyz * material.absorption.w * cos_t);
         }
 #endif
-#endif
         refracted += weight * (1.0 - f) * light;
+#endif
     }
 #endif
 
