@@ -237,16 +237,17 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
                 (Some(v), Dispersion::On(sampling)) => (*v, sampling),
                 _ => (f32::INFINITY, Default::default()),
             };
+            let glass = RefractiveMaterial::glass();
             RefractiveMaterial {
                 ior: *ior,
                 abbe,
                 dispersion,
                 tint: rgb(tint),
                 fresnel: method.fresnel,
-                lookup: method.lookup.unwrap_or_default(),
+                lookup: method.lookup.unwrap_or(glass.lookup),
                 exit: method.exit,
                 internal_bounces: method.internal_bounces,
-                ..RefractiveMaterial::glass()
+                ..glass
             }
         }
         _ => unreachable!("only optical materials"),

@@ -65,6 +65,11 @@ fn box_entry(rotation: Quat, half: Vec3) -> impl Fn(Vec3, Vec3) -> Option<(f32, 
     }
 }
 
+/// Where a ray enters the sphere of `radius` at `centre`, and the outward normal there.
+fn sphere_entry(centre: Vec3, radius: f32) -> impl Fn(Vec3, Vec3) -> Option<(f32, Vec3)> + Copy {
+    move |o, d| hit_sphere(o, d, centre, radius).map(|t| (t, (o + d * t - centre) / radius))
+}
+
 /// Exact prediction: the eye ray enters `interior`, refracts, is followed through it, and
 /// every ray that leaves sees `backdrop` from where it leaves (the rays too faint to search,
 /// from the probe at `probe`).
@@ -148,8 +153,7 @@ fn glass_sphere_inverts_the_wall_as_ray_tracing_does() {
     let wall = checker_wall(1.5, 0.2, 30);
     let (centre, radius) = (Vec3::ZERO, 0.5);
     let interior = SphereInterior { centre, radius };
-    let entry =
-        |o: Vec3, d: Vec3| hit_sphere(o, d, centre, radius).map(|t| (t, (o + d * t - centre) / radius));
+    let entry = sphere_entry(centre, radius);
     let mut shares = Vec::new();
     for exit in [ExitSurface::Auto, ExitSurface::None] {
         let material = glass(1.5, exit);
@@ -174,15 +178,13 @@ fn glass_sphere_inverts_the_wall_as_ray_tracing_does() {
 
 /// A strongly dispersive glass ball (Abbe 5: the channels part by several degrees) before the
 /// checker wall: each channel's image through both surfaces lies where exact tracing of that
-/// channel's rays puts it, though the shader searches only the middle wavelength's rays and
-/// starts the others' from its hits (`optics::lookup::Guided`).
+/// channel's rays puts it (every channel follows its own path through the object).
 #[test]
 fn dispersion_through_both_surfaces_lands_where_each_channel_traces() {
     let wall = checker_wall(1.5, 0.1, 60);
     let (centre, radius) = (Vec3::ZERO, 0.5);
     let interior = SphereInterior { centre, radius };
-    let entry =
-        |o: Vec3, d: Vec3| hit_sphere(o, d, centre, radius).map(|t| (t, (o + d * t - centre) / radius));
+    let entry = sphere_entry(centre, radius);
     let material = RefractiveMaterial { abbe: 5.0, ..glass(1.5, ExitSurface::Auto) };
     let optics = material.optics();
     let plain = glass(1.5, ExitSurface::Auto).optics();
