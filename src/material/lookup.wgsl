@@ -160,9 +160,30 @@ fn search(cube: texture_cube<f32>, s: sampler, n: sampler, o: vec3<f32>, dir: ve
 }
 #endif
 
-// What a probe's captures show behind everything, in world direction `dir`.
-fn background(probe: Probe, sky: texture_cube<f32>, s: sampler, dir: vec3<f32>) -> vec3<f32> {
-    let sky_dir = lookup_direction(probe.sky_from_world * dir);
-    let from_sky = textureSampleLevel(sky, s, sky_dir, 0.0).rgb * probe.sky.rgb;
+// How a ray's direction changes from one pixel to the next (its derivatives along the screen's
+// x and y): the footprint its background is filtered over, as a texture lookup filters over a
+// pixel. Zero reads the finest level, which is the CPU twin's lookup (optics::lookup has no
+// pixels).
+struct Footprint {
+    dx: vec3<f32>,
+    dy: vec3<f32>,
+}
+
+// The footprint of direction `d`. Derivatives are only defined where every pixel of a 2×2
+// quad runs the same code: call it before any branch that differs within one primitive.
+fn footprint(d: vec3<f32>) -> Footprint {
+    let dx = dpdx(d);
+    let dy = dpdy(d);
+    let minor = min(length(dx), length(dy));
+    return Footprint(dx * minor / max(length(dx), 1e-20), dy * minor / max(length(dy), 1e-20));
+}
+
+// What a probe's captures show behind everything, in world direction `dir`, filtered over the
+// ray's footprint (the sky's mip chain; a sky with one level reads that level).
+fn background(probe: Probe, sky: texture_cube<f32>, s: sampler, dir: vec3<f32>, f: Footprint) -> vec3<f32> {
+    let m = probe.sky_from_world;
+    let sky_dir = lookup_direction(m * dir);
+    let from_sky = textureSampleGrad(sky, s, sky_dir, lookup_direction(m * f.dx), lookup_direction(m * f.dy)).rgb
+        * probe.sky.rgb;
     return select(probe.clear.rgb, from_sky, probe.sky.w > 0.5);
 }

@@ -55,8 +55,8 @@ fn carried(w: vec3<f32>) -> f32 {
 // What `radiance_unchecked` returns, with non-finite channels (a NaN or infinity that got into
 // a cubemap) read as black: one bad texel then never spreads from probe to probe, and is gone
 // when its face next renders. (The CPU twin's environments are finite by construction.)
-fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
-    let c = radiance_unchecked(origin, dir, throughput);
+fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
+    let c = radiance_unchecked(origin, dir, throughput, f);
     // Ordered comparisons: false for NaN.
     return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
 }
@@ -64,22 +64,32 @@ fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
 // The radiance arriving along the ray from world point `origin` in unit direction `dir`
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
 // than SEARCH_MIN_THROUGHPUT of the pixel's light reads the cubemap by direction
-// (optics::lookup::by_throughput).
-fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32) -> vec3<f32> {
+// (optics::lookup::by_throughput). The background is filtered over the ray's footprint `f`.
+fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
 #ifdef PRISM_SEARCH
     if throughput < SEARCH_MIN_THROUGHPUT {
-        return textureSampleLevel(environment, environment_sampler, optics::lookup_direction(dir), 0.0).rgb;
+        return by_direction(dir);
     }
     let probe = probes[material.probe_slot];
     let hit = lookup::search(environment, environment_sampler, nearest_sampler, origin - probe.centre.xyz, dir);
     if hit.escaped {
-        return lookup::background(probe, sky, environment_sampler, dir);
+        return lookup::background(probe, sky, environment_sampler, dir, f);
     }
     return hit.texel.rgb;
 #else
-    return textureSampleLevel(environment, environment_sampler, optics::lookup_direction(dir), 0.0).rgb;
+    return by_direction(dir);
 #endif
+#else
+    return vec3(0.0);
+#endif
+}
+
+// The probe cubemap's texel in direction `dir` (optics::lookup's CubeLookup::Centre).
+fn by_direction(dir: vec3<f32>) -> vec3<f32> {
+#ifdef PRISM_ENVIRONMENT
+    let c = textureSampleLevel(environment, environment_sampler, optics::lookup_direction(dir), 0.0).rgb;
+    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
 #else
     return vec3(0.0);
 #endif
@@ -102,54 +112,87 @@ fn exit_local(o: vec3<f32>, d: vec3<f32>) -> exit::Exit {
 #endif
 }
 
-// optics::exit::InnerPath::radiance: the light that leaves the object for a ray travelling
-// inside it from world point `origin` along unit `dir`, carrying `throughput` of the pixel's
-// light; `bounces` exits are followed.
-fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, instance: u32) -> vec3<f32> {
+// One exit of a ray travelling inside the object (optics::exit::InnerPath::split): the ray it
+// looks up, the light's weight there and the share that leaves, and the ray reflected inside.
+struct InnerExit {
+    // The ray this exit looks up: the transmitted one, or, with no exit (a degenerate proxy),
+    // the ray going on as if the object were not there.
+    ray_o: vec3<f32>,
+    ray_d: vec3<f32>,
+    // The light's RGB weight on arriving (after absorption) and the share that leaves.
+    weight: vec3<f32>,
+    share: f32,
+    // Whether there was an exit; if so, the ray reflected inside and its weight.
+    ok: bool,
+    inner_d: vec3<f32>,
+    inner_weight: vec3<f32>,
+}
+
+fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, instance: u32) -> InnerExit {
     let world_from_local = mesh_functions::get_world_from_local(instance);
     let local_from_world = mesh_functions::get_local_from_world(instance);
     // Normals go from local to world with the inverse transpose.
     let normal_to_world = transpose(mat3x3(local_from_world[0].xyz, local_from_world[1].xyz, local_from_world[2].xyz));
-    var o = origin;
-    var d = dir;
-    var weight = vec3(1.0);
-    var out = vec3(0.0);
-    for (var k = 0u; k <= bounces; k++) {
-        let o_local = (local_from_world * vec4(o, 1.0)).xyz;
-        let d_local = normalize((local_from_world * vec4(d, 0.0)).xyz);
-        let e = exit_local(o_local, d_local);
-        // The ray this exit looks up: the transmitted one, or, with no exit (a degenerate
-        // proxy), the ray going on as if the object were not there. One lookup per exit in the
-        // code: software rasterisers run every branch, so each search written costs a search.
-        var ray_o = o;
-        var ray_d = d;
-        var share = 1.0;
-        var f = 1.0;
-        var inner = d;
-        if e.ok {
-            ray_o = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
+    let o_local = (local_from_world * vec4(o, 1.0)).xyz;
+    let d_local = normalize((local_from_world * vec4(d, 0.0)).xyz);
+    let e = exit_local(o_local, d_local);
+    var x = InnerExit(o, d, weight_in, 1.0, e.ok, d, weight_in);
+    if e.ok {
+        x.ray_o = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
 #ifdef PRISM_ABSORPTION
-            weight *= exp(-material.absorption.xyz * length(ray_o - o));
+        x.weight *= exp(-material.absorption.xyz * length(x.ray_o - o));
 #endif
-            let outward = normalize(normal_to_world * e.normal);
-            // optics::exit::InnerPath::split
-            inner = reflect(d, -outward);
-            ray_d = refract(d, -outward, ior);
-            share = 0.0;
-            if dot(ray_d, ray_d) > 0.0 {
-                f = optics::fresnel(dot(d, outward), ior, 1.0);
-                share = 1.0 - f;
-            }
+        let outward = normalize(normal_to_world * e.normal);
+        x.inner_d = reflect(d, -outward);
+        x.ray_d = refract(d, -outward, ior);
+        var f = 1.0;
+        x.share = 0.0;
+        if dot(x.ray_d, x.ray_d) > 0.0 {
+            f = optics::fresnel(dot(d, outward), ior, 1.0);
+            x.share = 1.0 - f;
         }
-        if share > 0.0 {
-            out += weight * share * radiance(ray_o, ray_d, throughput * carried(weight) * share);
+        x.inner_weight = x.weight * f;
+    }
+    return x;
+}
+
+// What leaves at an exit after the first. Inside a sphere every chord meets the surface at
+// the angle of the chord before it, so every exit has the first one's exact Fresnel F and the
+// light leaving after k ≥ 1 internal reflections carries at most (1 − F)²F ≤ 4/27 < 0.15 of
+// the pixel's (with the eye outside; with the eye inside, at most F²(1 − F), the same bound):
+// below SEARCH_MIN_THROUGHPUT, read by direction whatever the pixel. For a sphere with exact
+// Fresnel that is decided here, with no search in the code: software rasterisers would run it
+// (a sphere scaled unevenly, or a material with `reflectance` seen from inside, can carry
+// more; they read by direction too).
+fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
+#if PRISM_EXIT == 1
+#if PRISM_FRESNEL == 0
+    return by_direction(dir);
+#else
+    return radiance(origin, dir, throughput, f);
+#endif
+#else
+    return radiance(origin, dir, throughput, f);
+#endif
+}
+
+// optics::exit::InnerPath::radiance: the light that leaves the object for a ray travelling
+// inside it from world point `origin` along unit `dir`, carrying `throughput` of the pixel's
+// light; `bounces` exits are followed. The first exit is written apart from the later ones:
+// its ray takes its footprint from its own derivatives (every pixel of a quad gets there: no
+// branch yet), later ones reuse it; and later exits of a sphere never search.
+fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, instance: u32) -> vec3<f32> {
+    var x = inner_exit(origin, dir, vec3(1.0), ior, instance);
+    let f_ray = lookup::footprint(x.ray_d);
+    var out = vec3(0.0);
+    if x.share > 0.0 {
+        out += x.weight * x.share * radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
+    }
+    for (var k = 1u; k <= bounces && x.ok; k++) {
+        x = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, instance);
+        if x.share > 0.0 {
+            out += x.weight * x.share * later_exit_radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
         }
-        if !e.ok {
-            return out;
-        }
-        weight *= f;
-        o = ray_o;
-        d = inner;
     }
     return out;
 }
@@ -176,6 +219,9 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     }
     let cos_i = clamp(-dot(n, incident), 0.0, 1.0);
     let position = in.world_position.xyz;
+    // The mirror direction and how it turns across the pixel, taken before any branch.
+    let mirrored = reflect(incident, n);
+    let f_mirrored = lookup::footprint(mirrored);
 
     var reflect_weight = vec3(0.0);
     var refracted = vec3(0.0);
@@ -188,7 +234,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
 #ifdef PRISM_HAS_EXIT
         // The light that goes inside: refracted here, or (the eye inside: this point is an
         // exit) reflected here. One inner path per sample in the code, for the reason above.
-        var start = reflect(incident, n);
+        var start = mirrored;
         var bounces = max(#{PRISM_BOUNCES}u, 1u) - 1u;
         var into = 0.0;
         var light = vec3(0.0);
@@ -201,8 +247,9 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
                 f = optics::fresnel(dot(incident, outward), ior, 1.0);
             }
             f = material.reflectance + (1.0 - material.reflectance) * f;
+            let f_out = lookup::footprint(t_out);
             if leaves {
-                light = (1.0 - f) * radiance(position, t_out, 1.0 - f);
+                light = (1.0 - f) * radiance(position, t_out, 1.0 - f, f_out);
             }
             into = f;
         } else {
@@ -230,7 +277,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
         }
         let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, n_i, n_t);
         reflect_weight += weight * f;
-        var light = radiance(position, t, 1.0 - f);
+        var light = radiance(position, t, 1.0 - f, lookup::footprint(t));
 #ifdef PRISM_ABSORPTION
         if !inside {
             let cos_t = max(-dot(n, t), 0.0);
@@ -242,7 +289,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     }
 #endif
 
-    let reflected = radiance(position, reflect(incident, n), carried(reflect_weight));
+    let reflected = radiance(position, mirrored, carried(reflect_weight), f_mirrored);
     var color = material.tint.rgb * (reflect_weight * reflected + refracted);
 #ifdef PRISM_ABSORPTION
     if inside {

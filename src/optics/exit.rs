@@ -251,6 +251,61 @@ mod tests {
         assert_eq!(ExitSurface::Auto.resolve(&[]), ExitSurface::None);
     }
 
+    /// Inside a sphere every exit after the first carries at most 4/27 of the pixel's light,
+    /// below the search threshold, with the eye outside or inside (exact Fresnel): the shader
+    /// reads those exits by direction without a search in its code and shows what the
+    /// throughput rule shows.
+    #[test]
+    fn later_exits_of_a_sphere_carry_too_little_to_search() {
+        use crate::optics::lookup::SEARCH_MIN_THROUGHPUT;
+        use std::cell::RefCell;
+        let sphere = SphereInterior { centre: Vec3::ZERO, radius: 1.0 };
+        let mut most: f32 = 0.0;
+        for ior in [1.2, 1.5, 2.42] {
+            let inner = path(ior, 4);
+            // Eye outside: entry points across the disc seen along -Z, grazing included.
+            for i in 0..=400 {
+                let r = i as f32 / 400.0 * 0.99999;
+                let (p, dir) = (Vec3::new(r, 0.0, (1.0 - r * r).sqrt()), -Vec3::Z);
+                let t = refract(dir, p, 1.0 / ior).unwrap();
+                let f = fresnel(FresnelModel::Exact, -dir.dot(p), 1.0, ior);
+                let seen = RefCell::new(Vec::new());
+                inner.radiance(&sphere, p, t, 1.0 - f, &|_, _, throughput| {
+                    seen.borrow_mut().push(throughput);
+                    Vec3::ONE
+                });
+                for &later in &seen.borrow()[1..] {
+                    assert!(later < SEARCH_MIN_THROUGHPUT, "ior {ior}, r {r}: {later}");
+                    most = most.max(later);
+                }
+            }
+            // Eye inside: rays from an off-centre point, split at the surface they reach.
+            for i in 0..=400 {
+                let a = i as f32 / 400.0 * core::f32::consts::PI;
+                let (eye, dir) = (Vec3::new(0.3, 0.2, 0.0), Vec3::new(a.cos(), a.sin(), 0.0));
+                let (t, normal) = sphere.exit(eye, dir).unwrap();
+                let (_, f, reflected) = inner.split(dir, normal);
+                let seen = RefCell::new(Vec::new());
+                InnerPath { bounces: 3, ..inner }.radiance(
+                    &sphere,
+                    eye + t * dir,
+                    reflected,
+                    f,
+                    &|_, _, tp| {
+                        seen.borrow_mut().push(tp);
+                        Vec3::ONE
+                    },
+                );
+                for &later in &seen.borrow()[1..] {
+                    assert!(later < SEARCH_MIN_THROUGHPUT, "ior {ior}, inside, angle {a}: {later}");
+                    most = most.max(later);
+                }
+            }
+        }
+        // The bound is nearly reached (the rule is not vacuous).
+        assert!(most > 0.14, "{most}");
+    }
+
     #[test]
     fn exits_of_spheres_and_boxes() {
         let s = SphereInterior { centre: Vec3::new(1.0, 0.0, 0.0), radius: 2.0 };

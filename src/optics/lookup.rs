@@ -18,6 +18,13 @@
 //! distance `D` bounds the search: `|o + t·R| = D`. A ray that crosses no stored surface, or
 //! ends on a background texel, has escaped: it takes the background in direction `R` (exact
 //! for a background at infinity), which the caller supplies.
+//!
+//! On the GPU the background is filtered over the ray's pixel footprint (the derivatives of its
+//! direction across the screen, read from the sky's mip chain, as a texture lookup filters over
+//! a pixel; Igehy, "Tracing Ray Differentials", SIGGRAPH 1999): a curved mirror squeezes many
+//! sky texels into one pixel, whose colour is their mean. These functions trace single rays,
+//! the limit of a zero footprint, which is what the shader reads wherever the ray's direction
+//! changes by less than a texel per pixel.
 
 use bevy::math::{Vec3, Vec4};
 

@@ -4,7 +4,11 @@
 //! loaded by Bevy's image loaders, which produce `Rgba32Float`) into a 6-layer `Rgba16Float`
 //! cube image on the CPU, bilinearly, once per image: a 512×256 HDRI into 256² faces takes a
 //! few milliseconds and costs nothing per frame. The cubemap works as Bevy's `Skybox`, as a
-//! probe background and as an environment map.
+//! probe background and as an environment map. It carries a full mip chain (2×2 box averages,
+//! a third more memory): a curved mirror squeezes many sky texels into one pixel, and a lookup
+//! that reads one of them per pixel shimmers where a camera (and the path tracer) sees their
+//! average; [`RefractiveMaterial`](crate::material::RefractiveMaterial) reads the level of each
+//! ray's pixel footprint.
 //!
 //! Mapping (the convention of most HDRI tools): the image centre looks along −Z (Bevy's
 //! forward), `u` grows towards +X, the top row is straight up:
@@ -113,9 +117,45 @@ fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
     faces
 }
 
-/// An `Rgba16Float` cube image from [`cube_faces`] data.
+/// The mip levels below a `size`² face: each texel the mean of the 2×2 above it (edge texels
+/// of odd sizes repeat), down to 1².
+fn mip_chain(face: &[Vec3], size: u32) -> Vec<(u32, Vec<Vec3>)> {
+    let mut levels = Vec::new();
+    let (mut above, mut n) = (face.to_vec(), size as usize);
+    while n > 1 {
+        let m = (n / 2).max(1);
+        let at = |x: usize, y: usize| above[y.min(n - 1) * n + x.min(n - 1)];
+        let level: Vec<Vec3> = (0..m * m)
+            .map(|i| {
+                let (x, y) = (2 * (i % m), 2 * (i / m));
+                (at(x, y) + at(x + 1, y) + at(x, y + 1) + at(x + 1, y + 1)) * 0.25
+            })
+            .collect();
+        levels.push((m as u32, level.clone()));
+        (above, n) = (level, m);
+    }
+    levels
+}
+
+/// The byte offset of face `face`'s texel `(x, y)` at mip level 0 in the data of
+/// [`equirect_to_cubemap`]'s image (faces are stored one after another, each with its mip
+/// chain: wgpu's layer-major order).
+pub fn texel_offset(face_size: u32, face: u32, x: u32, y: u32) -> usize {
+    let per_face: u32 = (0..face_size.max(1).ilog2() + 1).map(|k| (face_size >> k).max(1).pow(2)).sum();
+    ((face * per_face + y * face_size + x) * 8) as usize
+}
+
+/// An `Rgba16Float` cube image from [`cube_faces`] data, with its mip chain.
 fn cube_image(faces: &[Vec3], size: u32) -> Image {
-    let data = faces
+    let n = (size * size) as usize;
+    let mut texels = Vec::new();
+    for face in faces.chunks(n) {
+        texels.extend_from_slice(face);
+        for (_, level) in mip_chain(face, size) {
+            texels.extend(level);
+        }
+    }
+    let data = texels
         .iter()
         .flat_map(|c| [c.x, c.y, c.z, 1.0])
         .flat_map(|channel| f16::from_f32(channel).to_le_bytes())
@@ -126,6 +166,7 @@ fn cube_image(faces: &[Vec3], size: u32) -> Image {
         TextureFormat::Rgba16Float,
         RenderAssetUsages::default(),
     );
+    image.texture_descriptor.mip_level_count = size.ilog2() + 1;
     image.data = Some(data);
     image.texture_view_descriptor =
         Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
@@ -335,7 +376,7 @@ mod tests {
         let bytes = cube.data.as_ref().unwrap();
         for face in 0..6 {
             for (x, y) in [(8, 8), (2, 13), (14, 3)] {
-                let at = ((face * 16 * 16) + y * 16 + x) * 8;
+                let at = texel_offset(16, face as u32, x, y);
                 let c: Vec<f32> = (0..3)
                     .map(|i| f16_to_f32(u16::from_le_bytes([bytes[at + 2 * i], bytes[at + 2 * i + 1]])))
                     .collect();
@@ -346,5 +387,26 @@ mod tests {
             }
         }
         assert!(equirect_to_cubemap(&source, 0).is_err());
+    }
+
+    /// Each mip level is the 2×2 mean of the one above, down to 1² (odd sizes included), so
+    /// every level keeps the face's mean; the image declares as many levels as it stores.
+    #[test]
+    fn mip_levels_average_the_level_above() {
+        let face: Vec<Vec3> = (0..36).map(|i| Vec3::new(i as f32, (i % 6) as f32, 1.0)).collect();
+        let chain = mip_chain(&face, 6);
+        assert_eq!(chain.iter().map(|(n, l)| (*n, l.len())).collect::<Vec<_>>(), [(3, 9), (1, 1)]);
+        // Level 1, texel (1, 0): face texels (2, 0), (3, 0), (2, 1), (3, 1).
+        assert_eq!(chain[0].1[1], (face[2] + face[3] + face[8] + face[9]) * 0.25);
+        let mean = face.iter().sum::<Vec3>() / 36.0;
+        let level1_mean = chain[0].1.iter().sum::<Vec3>() / 9.0;
+        assert!(level1_mean.distance(mean) < 1e-4, "{level1_mean} vs {mean}");
+
+        let source = rgba32f(8, 4, (0..32).map(|i| Vec3::splat(i as f32 / 32.0)));
+        let (cube, _) = equirect_to_cubemap(&source, 16).unwrap();
+        assert_eq!(cube.texture_descriptor.mip_level_count, 5);
+        let per_face = 16 * 16 + 8 * 8 + 4 * 4 + 2 * 2 + 1;
+        assert_eq!(cube.data.as_ref().unwrap().len(), 6 * per_face * 8);
+        assert_eq!(texel_offset(16, 1, 0, 0), per_face * 8);
     }
 }

@@ -293,13 +293,33 @@ fn flat_mirror_face_reflects_like_a_planar_mirror() {
     assert!(off < 0.03, "{:.1} % of {n} reflected-floor pixels off", off * 100.0);
 }
 
+/// Renders the main view from `camera` under the cube `sky` (brightness 1000, exposed so that
+/// a pixel showing the sky has the sky texel's value), after the probes' first captures.
+fn render_under_sky(
+    r: &mut HeadlessRenderer,
+    camera: Transform,
+    sky: Handle<Image>,
+) -> bevy_prism::headless::LinearImage {
+    use bevy::core_pipeline::Skybox;
+    let bundle = r.main_camera();
+    r.world_mut().spawn((
+        bundle,
+        Projection::Perspective(PerspectiveProjection { fov: FOV, ..default() }),
+        camera,
+        Skybox { image: Some(sky), brightness: 1000.0, ..default() },
+        bevy::camera::Exposure { ev100: -(1.2f32.log2()) + 1000f32.log2() },
+    ));
+    warm_up(r);
+    r.step(2);
+    r.read_main_view().unwrap()
+}
+
 /// Rays that pass an object the probe centre sees, and escape, show the sky in their own
 /// direction exactly (the probe's sky cubemap), not the object behind which the centre lookup
 /// finds them.
 #[test]
 fn escaping_rays_show_the_sky_exactly() {
     use bevy::asset::RenderAssetUsages;
-    use bevy::core_pipeline::Skybox;
     use bevy::render::render_resource::{
         Extent3d, TextureDimension, TextureViewDescriptor, TextureViewDimension,
     };
@@ -342,17 +362,7 @@ fn escaping_rays_show_the_sky_exactly() {
         Transform::IDENTITY,
     ));
     let camera = Transform::from_xyz(0.4, 0.2, 2.2).looking_at(Vec3::new(0.2, 0.0, 0.0), Vec3::Y);
-    let bundle = r.main_camera();
-    r.world_mut().spawn((
-        bundle,
-        Projection::Perspective(PerspectiveProjection { fov: FOV, ..default() }),
-        camera,
-        Skybox { image: Some(sky), brightness: 1000.0, ..default() },
-        bevy::camera::Exposure { ev100: -(1.2f32.log2()) + 1000f32.log2() },
-    ));
-    warm_up(&mut r);
-    r.step(2);
-    let image = r.read_main_view().unwrap();
+    let image = render_under_sky(&mut r, camera, sky);
     let eye = camera.translation;
     let (mut checked, mut wrong, mut box_hidden_from_centre) = (0, Vec::new(), 0);
     for y in 0..VIEW {
@@ -389,6 +399,97 @@ fn escaping_rays_show_the_sky_exactly() {
         "{} of {checked} escaping rays off the sky: {:?}",
         wrong.len(),
         &wrong[..wrong.len().min(5)]
+    );
+}
+
+/// A mirror sphere in a finely chequered sky squeezes several checker cells into each pixel:
+/// each pixel shows their mean over its footprint (predicted by tracing 6 × 6 rays per pixel
+/// through the sphere into the analytic checker, the box filter of the path tracer), not
+/// whichever cell its centre ray hits (which the single-ray prediction shows is far off on
+/// many pixels). The sky's mip chain, read at each ray's footprint, does it.
+#[test]
+fn curved_mirrors_show_the_sky_averaged_over_each_pixel() {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+    use bevy_prism::skybox::{equirect_to_cubemap, equirect_uv};
+    // Checker cells of 2 × 2 texels of a 512 × 256 equirect (1.4° high).
+    let (w, h) = (512u32, 256u32);
+    let cell = |u: f32, v: f32| {
+        let (x, y) = ((u * w as f32 / 2.0).floor() as i64, (v * h as f32 / 2.0).floor() as i64);
+        if (x + y).rem_euclid(2) == 0 { 0.1 } else { 0.9 }
+    };
+    let texels: Vec<u8> = (0..w * h)
+        .flat_map(|i| {
+            let (u, v) = (((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
+            let c = cell(u, v);
+            [c, c, c, 1.0]
+        })
+        .flat_map(f32::to_le_bytes)
+        .collect();
+    let source = Image::new(
+        Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        texels,
+        TextureFormat::Rgba32Float,
+        RenderAssetUsages::default(),
+    );
+    let (sky, _) = equirect_to_cubemap(&source, 128).unwrap();
+    let sky_at = |d: Vec3| {
+        let uv = equirect_uv(d);
+        cell(uv.x, uv.y)
+    };
+    let mut r = renderer();
+    let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
+    let (centre, radius) = (Vec3::ZERO, 0.5);
+    let sphere = mesh(&mut r, sphere(radius));
+    let mirror = mirror_with(&mut r, CubeLookup::mirror());
+    r.world_mut().spawn((
+        sphere,
+        mirror,
+        ReflectionProbe { resolution: 32, ..default() },
+        Transform::IDENTITY,
+    ));
+    let camera = Transform::from_xyz(0.3, 0.4, 2.2).looking_at(Vec3::ZERO, Vec3::Y);
+    let image = render_under_sky(&mut r, camera, sky);
+    let eye = camera.translation;
+    // The sky the mirror shows along the ray through view coordinates (x, y), in pixels.
+    let t = (FOV / 2.0).tan();
+    let seen = |x: f32, y: f32| {
+        let ndc = Vec2::new(x / VIEW as f32 * 2.0 - 1.0, 1.0 - y / VIEW as f32 * 2.0);
+        let dir = (camera.rotation * Vec3::new(ndc.x * t, ndc.y * t, -1.0)).normalize();
+        let p = eye + dir * hit_sphere(eye, dir, centre, radius)?;
+        Some(sky_at(bevy_prism::optics::reflect(dir, (p - centre).normalize())))
+    };
+    let (mut compared, mut wrong, mut telling) = (0, Vec::new(), 0);
+    for y in 0..VIEW {
+        for x in 0..VIEW {
+            // Pixels wholly on the sphere, one pixel in from its outline.
+            let corners = [(-1.0, -1.0), (2.0, -1.0), (-1.0, 2.0), (2.0, 2.0)];
+            if corners.iter().any(|(dx, dy)| seen(x as f32 + dx, y as f32 + dy).is_none()) {
+                continue;
+            }
+            let samples: Vec<f32> = (0..36)
+                .filter_map(|i| {
+                    seen(x as f32 + ((i % 6) as f32 + 0.5) / 6.0, y as f32 + ((i / 6) as f32 + 0.5) / 6.0)
+                })
+                .collect();
+            let want = samples.iter().sum::<f32>() / samples.len() as f32;
+            let single = seen(x as f32 + 0.5, y as f32 + 0.5).unwrap();
+            telling += ((single - want).abs() > 0.2) as usize;
+            compared += 1;
+            let got = rgb(image.get(x, y));
+            if !near(got, Vec3::splat(want), 0.12) {
+                wrong.push((x, y, got.x, want));
+            }
+        }
+    }
+    assert!(compared > 1200, "{compared}");
+    assert!(telling * 3 > compared, "single rays would pass too: {telling} of {compared} telling");
+    assert!(
+        wrong.len() * 10 <= compared,
+        "{} of {compared} pixels off the footprint's mean sky: {:?}",
+        wrong.len(),
+        &wrong[..wrong.len().min(6)]
     );
 }
 
