@@ -85,16 +85,18 @@ def main(src, out):
     date = rows[0]["date"] if rows else "?"
     colours = [plt.cm.tab20(i) if i < 20 else plt.cm.Dark2(i - 20) for i in range(len(methods))]
 
-    fig = plt.figure(figsize=(18, 12))
-    grid = fig.add_gridspec(6, 5)
-    top = fig.add_subplot(grid[:3, :2])
+    # Per-scene panels three to a row beside the two summaries (at least three rows).
+    panel_rows = max(3, -(-len(scenes) // 3))
+    fig = plt.figure(figsize=(18, 4 * panel_rows))
+    grid = fig.add_gridspec(2 * panel_rows, 5)
+    top = fig.add_subplot(grid[:panel_rows, :2])
     summary_panel(top, rows, methods, colours, "flip_mirrors", "mirrors")
     top.set_title(f"bevy_prism speed vs accuracy, {len(scenes)} canonical scenes\n{adapter}, {date}", fontsize=10)
-    bottom = fig.add_subplot(grid[3:, :2])
+    bottom = fig.add_subplot(grid[panel_rows:, :2])
     summary_panel(bottom, rows, methods, colours, "flip_dielectrics", "dielectrics")
     bottom.set_xlabel("frame time ÷ frame time of the scene without mirrors and glass (same sweep; geometric mean over scenes)")
 
-    for k, scene in enumerate(scenes[:9]):
+    for k, scene in enumerate(scenes):
         sub = fig.add_subplot(grid[2 * (k // 3):2 * (k // 3) + 2, 2 + k % 3])
         pts = [(float(r["cost_ratio"]), float(r["flip_objects"]), r["method"]) for r in rows if r["scene"] == scene]
         for x, y, m in pts:

@@ -29,7 +29,7 @@ use bevy_prism::optics::{CubeLookup, DispersionSampling, ExitSurface};
 use clap::Parser;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 9] = [
+const SCENES: [&str; 10] = [
     "mirror_glass",
     "seed_scene",
     "glass_suzanne",
@@ -39,6 +39,7 @@ const SCENES: [&str; 9] = [
     "sphere_corner",
     "tilted_slab",
     "glass_slab",
+    "glass_bunny",
 ];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.

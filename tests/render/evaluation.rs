@@ -208,6 +208,11 @@ fn regression_glass_slab() {
     assert_within_recorded_flip("glass_slab");
 }
 
+#[test]
+fn regression_glass_bunny() {
+    assert_within_recorded_flip("glass_bunny");
+}
+
 /// Reflections of reflections build up one generation per frame: in the seed scene (mirrors
 /// and glass seeing each other) one captured frame leaves the other objects black in each
 /// reflection, four come closer to the path tracer. (Between the facing mirrors the lookup from
