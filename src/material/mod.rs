@@ -171,7 +171,9 @@ pub struct RefractiveMaterial {
     pub exit: ExitSurface,
     /// Internal reflections followed after the first exit (with an exit surface): the light
     /// Fresnel and total internal reflection send back inside. At most
-    /// [`MAX_INTERNAL_BOUNCES`].
+    /// [`MAX_INTERNAL_BOUNCES`]. Gems and slabs, which trap light by total internal
+    /// reflection, gain from 4; inside a sphere every exit after the first reads the cubemap by
+    /// direction, so there more bounces cost little.
     pub internal_bounces: u32,
     /// The exit model in use: `exit` resolved for the entity's mesh; set by the plugin.
     pub exit_resolved: ExitSurface,

@@ -238,16 +238,18 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
         var bounces = max(#{PRISM_BOUNCES}u, 1u) - 1u;
         var into = 0.0;
         var light = vec3(0.0);
+        // The ray leaving here if the eye is inside, and its footprint, taken before the
+        // branch (`inside` comes from the interpolated normal and can differ within a quad).
+        let t_out = refract(incident, n, ior);
+        let f_out = lookup::footprint(t_out);
         if inside {
             let outward = -n;
-            let t_out = refract(incident, n, ior);
             let leaves = dot(t_out, t_out) > 0.0;
             var f = 1.0;
             if leaves {
                 f = optics::fresnel(dot(incident, outward), ior, 1.0);
             }
             f = material.reflectance + (1.0 - material.reflectance) * f;
-            let f_out = lookup::footprint(t_out);
             if leaves {
                 light = (1.0 - f) * radiance(position, t_out, 1.0 - f, f_out);
             }
@@ -271,13 +273,15 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
         let n_t = select(ior, 1.0, inside);
         // WGSL refract returns the zero vector on total internal reflection.
         let t = refract(incident, n, n_i / n_t);
+        // Before the branch that total internal reflection takes.
+        let f_t = lookup::footprint(t);
         if dot(t, t) == 0.0 {
             reflect_weight += weight;
             continue;
         }
         let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, n_i, n_t);
         reflect_weight += weight * f;
-        var light = radiance(position, t, 1.0 - f, lookup::footprint(t));
+        var light = radiance(position, t, 1.0 - f, f_t);
 #ifdef PRISM_ABSORPTION
         if !inside {
             let cos_t = max(-dot(n, t), 0.0);

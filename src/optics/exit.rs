@@ -260,7 +260,7 @@ mod tests {
         use crate::optics::lookup::SEARCH_MIN_THROUGHPUT;
         use std::cell::RefCell;
         let sphere = SphereInterior { centre: Vec3::ZERO, radius: 1.0 };
-        let mut most: f32 = 0.0;
+        let (mut most, mut most_inside): (f32, f32) = (0.0, 0.0);
         for ior in [1.2, 1.5, 2.42] {
             let inner = path(ior, 4);
             // Eye outside: entry points across the disc seen along -Z, grazing included.
@@ -274,15 +274,16 @@ mod tests {
                     seen.borrow_mut().push(throughput);
                     Vec3::ONE
                 });
-                for &later in &seen.borrow()[1..] {
+                for &later in seen.borrow().iter().skip(1) {
                     assert!(later < SEARCH_MIN_THROUGHPUT, "ior {ior}, r {r}: {later}");
                     most = most.max(later);
                 }
             }
-            // Eye inside: rays from an off-centre point, split at the surface they reach.
-            for i in 0..=400 {
-                let a = i as f32 / 400.0 * core::f32::consts::PI;
-                let (eye, dir) = (Vec3::new(0.3, 0.2, 0.0), Vec3::new(a.cos(), a.sin(), 0.0));
+            // Eye inside, near the surface (so its rays meet it at every angle, total internal
+            // reflection included): rays split at the surface they reach.
+            for i in 0..=4000 {
+                let a = i as f32 / 4000.0 * core::f32::consts::PI;
+                let (eye, dir) = (Vec3::new(0.95, 0.0, 0.0), Vec3::new(a.cos(), a.sin(), 0.0));
                 let (t, normal) = sphere.exit(eye, dir).unwrap();
                 let (_, f, reflected) = inner.split(dir, normal);
                 let seen = RefCell::new(Vec::new());
@@ -296,14 +297,14 @@ mod tests {
                         Vec3::ONE
                     },
                 );
-                for &later in &seen.borrow()[1..] {
+                for &later in seen.borrow().iter().skip(1) {
                     assert!(later < SEARCH_MIN_THROUGHPUT, "ior {ior}, inside, angle {a}: {later}");
-                    most = most.max(later);
+                    most_inside = most_inside.max(later);
                 }
             }
         }
-        // The bound is nearly reached (the rule is not vacuous).
-        assert!(most > 0.14, "{most}");
+        // The bound is nearly reached, from outside and from inside (the rule is not vacuous).
+        assert!(most > 0.14 && most_inside > 0.14, "{most}, {most_inside}");
     }
 
     #[test]

@@ -117,14 +117,15 @@ fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
     faces
 }
 
-/// The mip levels below a `size`² face: each texel the mean of the 2×2 above it (edge texels
-/// of odd sizes repeat), down to 1².
+/// The mip levels below a `size`² face: each texel the mean of the 2×2 above it, down to 1²
+/// (level sizes halve rounding down, as wgpu's do, so an odd size's last row and column are
+/// left out of the level below).
 fn mip_chain(face: &[Vec3], size: u32) -> Vec<(u32, Vec<Vec3>)> {
     let mut levels = Vec::new();
     let (mut above, mut n) = (face.to_vec(), size as usize);
     while n > 1 {
         let m = (n / 2).max(1);
-        let at = |x: usize, y: usize| above[y.min(n - 1) * n + x.min(n - 1)];
+        let at = |x: usize, y: usize| above[y * n + x];
         let level: Vec<Vec3> = (0..m * m)
             .map(|i| {
                 let (x, y) = (2 * (i % m), 2 * (i / m));
@@ -141,8 +142,9 @@ fn mip_chain(face: &[Vec3], size: u32) -> Vec<(u32, Vec<Vec3>)> {
 /// [`equirect_to_cubemap`]'s image (faces are stored one after another, each with its mip
 /// chain: wgpu's layer-major order).
 pub fn texel_offset(face_size: u32, face: u32, x: u32, y: u32) -> usize {
-    let per_face: u32 = (0..face_size.max(1).ilog2() + 1).map(|k| (face_size >> k).max(1).pow(2)).sum();
-    ((face * per_face + y * face_size + x) * 8) as usize
+    let per_face: usize =
+        (0..face_size.max(1).ilog2() + 1).map(|k| ((face_size >> k).max(1) as usize).pow(2)).sum();
+    (face as usize * per_face + y as usize * face_size as usize + x as usize) * 8
 }
 
 /// An `Rgba16Float` cube image from [`cube_faces`] data, with its mip chain.
@@ -389,8 +391,9 @@ mod tests {
         assert!(equirect_to_cubemap(&source, 0).is_err());
     }
 
-    /// Each mip level is the 2×2 mean of the one above, down to 1² (odd sizes included), so
-    /// every level keeps the face's mean; the image declares as many levels as it stores.
+    /// Each mip level is the 2×2 mean of the one above, down to 1² (odd sizes included, their
+    /// last row and column left out), so a level of an even size keeps the face's mean; the
+    /// image declares as many levels as it stores.
     #[test]
     fn mip_levels_average_the_level_above() {
         let face: Vec<Vec3> = (0..36).map(|i| Vec3::new(i as f32, (i % 6) as f32, 1.0)).collect();
