@@ -56,8 +56,11 @@ fn carried(w: vec3<f32>) -> f32 {
 // a cubemap) read as black: one bad texel then never spreads from probe to probe, and is gone
 // when its face next renders. (The CPU twin's environments are finite by construction.)
 fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
-    let c = radiance_unchecked(origin, dir, throughput, f);
-    // Ordered comparisons: false for NaN.
+    return finite(radiance_unchecked(origin, dir, throughput, f));
+}
+
+// `c` with its non-finite channels as black (ordered comparisons: false for NaN).
+fn finite(c: vec3<f32>) -> vec3<f32> {
     return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
 }
 
@@ -88,8 +91,7 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 // The probe cubemap's texel in direction `dir` (optics::lookup's CubeLookup::Centre).
 fn by_direction(dir: vec3<f32>) -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
-    let c = textureSampleLevel(environment, environment_sampler, optics::lookup_direction(dir), 0.0).rgb;
-    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
+    return textureSampleLevel(environment, environment_sampler, optics::lookup_direction(dir), 0.0).rgb;
 #else
     return vec3(0.0);
 #endif
@@ -128,21 +130,31 @@ struct InnerExit {
     inner_weight: vec3<f32>,
 }
 
-fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, instance: u32) -> InnerExit {
-    let world_from_local = mesh_functions::get_world_from_local(instance);
-    let local_from_world = mesh_functions::get_local_from_world(instance);
+// The object's transforms, read once per pixel.
+struct ObjectSpace {
+    world_from_local: mat4x4<f32>,
+    local_from_world: mat4x4<f32>,
     // Normals go from local to world with the inverse transpose.
+    normal_to_world: mat3x3<f32>,
+}
+
+fn object_space(instance: u32) -> ObjectSpace {
+    let local_from_world = mesh_functions::get_local_from_world(instance);
     let normal_to_world = transpose(mat3x3(local_from_world[0].xyz, local_from_world[1].xyz, local_from_world[2].xyz));
-    let o_local = (local_from_world * vec4(o, 1.0)).xyz;
-    let d_local = normalize((local_from_world * vec4(d, 0.0)).xyz);
+    return ObjectSpace(mesh_functions::get_world_from_local(instance), local_from_world, normal_to_world);
+}
+
+fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, space: ObjectSpace) -> InnerExit {
+    let o_local = (space.local_from_world * vec4(o, 1.0)).xyz;
+    let d_local = normalize((space.local_from_world * vec4(d, 0.0)).xyz);
     let e = exit_local(o_local, d_local);
     var x = InnerExit(o, d, weight_in, 1.0, e.ok, d, weight_in);
     if e.ok {
-        x.ray_o = (world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
+        x.ray_o = (space.world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
 #ifdef PRISM_ABSORPTION
         x.weight *= exp(-material.absorption.xyz * length(x.ray_o - o));
 #endif
-        let outward = normalize(normal_to_world * e.normal);
+        let outward = normalize(space.normal_to_world * e.normal);
         x.inner_d = reflect(d, -outward);
         x.ray_d = refract(d, -outward, ior);
         var f = 1.0;
@@ -167,7 +179,7 @@ fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, instan
 fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
 #if PRISM_EXIT == 1
 #if PRISM_FRESNEL == 0
-    return by_direction(dir);
+    return finite(by_direction(dir));
 #else
     return radiance(origin, dir, throughput, f);
 #endif
@@ -181,15 +193,15 @@ fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lo
 // light; `bounces` exits are followed. The first exit is written apart from the later ones:
 // its ray takes its footprint from its own derivatives (every pixel of a quad gets there: no
 // branch yet), later ones reuse it; and later exits of a sphere never search.
-fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, instance: u32) -> vec3<f32> {
-    var x = inner_exit(origin, dir, vec3(1.0), ior, instance);
+fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, space: ObjectSpace) -> vec3<f32> {
+    var x = inner_exit(origin, dir, vec3(1.0), ior, space);
     let f_ray = lookup::footprint(x.ray_d);
     var out = vec3(0.0);
     if x.share > 0.0 {
         out += x.weight * x.share * radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
     }
     for (var k = 1u; k <= bounces && x.ok; k++) {
-        x = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, instance);
+        x = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, space);
         if x.share > 0.0 {
             out += x.weight * x.share * later_exit_radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
         }
@@ -225,6 +237,9 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
 
     var reflect_weight = vec3(0.0);
     var refracted = vec3(0.0);
+#ifdef PRISM_HAS_EXIT
+    let space = object_space(in.instance_index);
+#endif
 #ifdef PRISM_MIRROR
     reflect_weight = vec3(1.0);
 #else
@@ -267,7 +282,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
             bounces = #{PRISM_BOUNCES}u;
             into = 1.0 - f;
         }
-        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, in.instance_index));
+        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, space));
 #else
         let n_i = select(1.0, ior, inside);
         let n_t = select(ior, 1.0, inside);
