@@ -48,111 +48,139 @@ struct Hit {
 // optics::lookup::HIT_TOLERANCE
 const HIT_TOLERANCE: f32 = 0.03;
 
-// Where a bracket's refinement ended.
-struct Refined {
-    // Whether the bracket held a surface (false: a silhouette).
-    surface: bool,
-    // The texel there shows the background.
+// Where the search of a ray ended: the ray parameter of its hit, or escaped.
+struct Found {
     escaped: bool,
     t: f32,
 }
 
-// optics::lookup::refine: regula falsi on the bracket xy (in front: t, f) .. zw (behind),
-// over the distances of the nearest texels `n` samples.
-fn refine(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, bracket: vec4<f32>) -> Refined {
-    var t_a = bracket.x;
-    var f_a = bracket.y;
-    var t_b = bracket.z;
-    var f_b = bracket.w;
-    for (var k = 0u; k < #{PRISM_SECANT_STEPS}u; k++) {
-        let t = secant_step(t_a, f_a, t_b, f_b);
-        let p = o + t * dir;
-        let ft = length(p) - fetch(cube, n, p, dir).a;
-        if ft >= 0.0 {
-            t_b = t;
-            f_b = ft;
-        } else {
+// The search's states; each turn of its loop reads one nearest texel.
+const START: u32 = 0u;
+const MARCH: u32 = 1u;
+const REFINE: u32 = 2u;
+const TAIL_FAR: u32 = 3u;
+const TAIL: u32 = 4u;
+const DONE: u32 = 5u;
+
+// optics::lookup::search, without the colour: where the ray from `o` (relative to the probe
+// centre) along unit `dir` hits, or escaped; a ray that is not `needed` reads nothing. The
+// march and refinement read exact distances through the nearest-texel sampler `n` (a filtered
+// distance blends the two sides of a silhouette into a surface that is not there).
+//
+// Same texels, same arithmetic, same answer as the CPU twin, which marches every step and
+// then refines at most two brackets (the first crossing, then the second or the bracket past
+// the last step); here each bracket is refined as soon as the march reaches it and the search
+// stops at its first hit. Written as one loop with one texel read per turn, because a SIMD
+// lane that has its answer leaves a loop, and the loop ends when its group's lanes have all
+// left: software rasterisers (llvmpipe) run both sides of every `if` for every lane, so a
+// search written as straight code costs every step of it on every pixel, even one whose
+// throughput needs none. Every turn advances the march, the refinement or the tail, so the
+// loop ends after at most 1 + linear + 2 (secant + 1) + 2 turns.
+fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, needed: bool) -> Found {
+    let scale = max(length(o), 1e-3);
+    var state = select(DONE, START, needed);
+    var found = Found(true, 0.0);
+    // The march: its step, and the last point (t, f) it reached.
+    var k = 1u;
+    var t_a = 0.0;
+    var f_a = 0.0;
+    var crossings = 0u;
+    // The bracket being refined ((t, f) in front, then behind), its secant step, how many
+    // brackets were refined, and whether the march goes on if this one is a silhouette.
+    var bracket = vec4(0.0);
+    var j = 0u;
+    var refined = 0u;
+    var resume = true;
+    var tail_t = 0.0;
+    loop {
+        if state == DONE {
+            break;
+        }
+        var t = 0.0;
+        if state == MARCH {
+            let step = f32(k) / f32(#{PRISM_LINEAR_STEPS}u + 1u);
+            t = scale * step / (1.0 - step);
+        } else if state == REFINE {
+            t = secant_step(bracket.x, bracket.y, bracket.z, bracket.w);
+        } else if state == TAIL {
+            t = tail_t;
+        }
+        // TAIL_FAR reads the surface the centre sees along `dir`.
+        let p = select(o + t * dir, dir, state == TAIL_FAR);
+        let d = fetch(cube, n, p, dir).a;
+        let ft = length(p) - d;
+        var to_tail = false;
+        if state == START {
+            // Start in front of the stored surface (the object's own point, excluded from its
+            // probe).
+            f_a = min(ft, -1e-4);
+            state = MARCH;
+            to_tail = true;
+        } else if state == MARCH {
+            if ft >= 0.0 && f_a < 0.0 && crossings < 2u {
+                crossings += 1u;
+                bracket = vec4(t_a, f_a, t, ft);
+                j = 0u;
+                resume = true;
+                state = REFINE;
+            }
             t_a = t;
             f_a = ft;
+            k += 1u;
+            to_tail = state == MARCH;
+        } else if state == REFINE {
+            if j < #{PRISM_SECANT_STEPS}u {
+                if ft >= 0.0 {
+                    bracket = vec4(bracket.xy, t, ft);
+                } else {
+                    bracket = vec4(t, ft, bracket.zw);
+                }
+                j += 1u;
+            } else {
+                refined += 1u;
+                if abs(ft) <= HIT_TOLERANCE * min(abs(d), 1e4) {
+                    found = Found(is_background(d), t);
+                    state = DONE;
+                } else if resume {
+                    // A silhouette: the march goes on to the next crossing.
+                    state = MARCH;
+                    to_tail = true;
+                } else {
+                    state = DONE;
+                }
+            }
+        } else if state == TAIL_FAR {
+            let b = dot(o, dir);
+            let disc = b * b - dot(o, o) + d * d;
+            state = DONE;
+            if !is_background(d) && disc >= 0.0 {
+                tail_t = max(-b + sqrt(disc), t_a);
+                state = TAIL;
+            }
+        } else if state == TAIL {
+            state = DONE;
+            if ft < 0.0 {
+                found = Found(is_background(d), t);
+            } else if crossings < 2u && refined < 2u {
+                bracket = vec4(t_a, f_a, t, ft);
+                j = 0u;
+                resume = false;
+                state = REFINE;
+            }
+        }
+        // Past the last step the surface the centre sees along `dir` bounds the ray (nothing
+        // if the last step is still behind an occluder, or only background lies that way).
+        if to_tail && k > #{PRISM_LINEAR_STEPS}u {
+            state = select(DONE, TAIL_FAR, f_a < 0.0);
         }
     }
-    let t = secant_step(t_a, f_a, t_b, f_b);
-    let p = o + t * dir;
-    let d = fetch(cube, n, p, dir).a;
-    return Refined(abs(length(p) - d) <= HIT_TOLERANCE * min(abs(d), 1e4), is_background(d), t);
+    return found;
 }
 
-// optics::lookup::search: the texel the ray from `o` (relative to the probe centre) along
-// unit `dir` hits, or escaped. The march and refinement read exact distances through the
-// nearest-texel sampler `n` (a filtered distance blends the two sides of a silhouette into a
-// surface that is not there, and costs four texels); the hit's colour is filtered through
-// `s`. The refinement runs after the march, at most twice, so its cost adds to the linear
-// steps' instead of multiplying it.
+// `march` with the colour: the texel the ray hits (through the filtering sampler `s`), or
+// escaped.
 fn search(cube: texture_cube<f32>, s: sampler, n: sampler, o: vec3<f32>, dir: vec3<f32>) -> Hit {
-    let scale = max(length(o), 1e-3);
-    var t_a = 0.0;
-    var f_a = min(length(o) - fetch(cube, n, o, dir).a, -1e-4);
-    // The first two crossings, each (t, f) in front then (t, f) behind.
-    var crossings = 0u;
-    var first = vec4(0.0);
-    var second = vec4(0.0);
-    for (var k = 1u; k <= #{PRISM_LINEAR_STEPS}u; k++) {
-        let step = f32(k) / f32(#{PRISM_LINEAR_STEPS}u + 1u);
-        let t = scale * step / (1.0 - step);
-        let p = o + t * dir;
-        let fk = length(p) - fetch(cube, n, p, dir).a;
-        if fk >= 0.0 && f_a < 0.0 {
-            if crossings == 0u {
-                first = vec4(t_a, f_a, t, fk);
-            } else if crossings == 1u {
-                second = vec4(t_a, f_a, t, fk);
-            }
-            crossings += 1u;
-        }
-        t_a = t;
-        f_a = fk;
-    }
-    // Beyond the last step the surface the centre sees along `dir` bounds the ray: a hit in
-    // front of it, a bracket, or nothing (hidden behind an occluder at the last step, or only
-    // background that way).
-    var tail = Refined(false, true, 0.0);
-    var tail_bracket = vec4(0.0);
-    var has_tail_bracket = false;
-    if f_a < 0.0 {
-        let far = fetch(cube, n, dir, dir).a;
-        let b = dot(o, dir);
-        let disc = b * b - dot(o, o) + far * far;
-        if !is_background(far) && disc >= 0.0 {
-            let t = max(-b + sqrt(disc), t_a);
-            let p = o + t * dir;
-            let d = fetch(cube, n, p, dir).a;
-            let ft = length(p) - d;
-            if ft < 0.0 {
-                tail = Refined(true, is_background(d), t);
-            } else {
-                has_tail_bracket = true;
-                tail_bracket = vec4(t_a, f_a, t, ft);
-            }
-        }
-    }
-    // Refine the first crossing, then the second (or the tail's bracket); a bracket that
-    // straddles a silhouette is not a hit.
-    let brackets = min(crossings, 2u) + select(0u, 1u, has_tail_bracket && crossings < 2u);
-    var found = tail;
-    var done = false;
-    if brackets >= 1u {
-        let r = refine(cube, n, o, dir, select(tail_bracket, first, crossings >= 1u));
-        if r.surface {
-            found = r;
-            done = true;
-        }
-    }
-    if brackets >= 2u && !done {
-        let r = refine(cube, n, o, dir, select(tail_bracket, second, crossings >= 2u));
-        if r.surface {
-            found = r;
-        }
-    }
+    let found = march(cube, n, o, dir, true);
     if found.escaped {
         return Hit(vec4(0.0), true, 0.0);
     }

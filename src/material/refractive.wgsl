@@ -68,18 +68,21 @@ fn finite(c: vec3<f32>) -> vec3<f32> {
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
 // than SEARCH_MIN_THROUGHPUT of the pixel's light reads the cubemap by direction
 // (optics::lookup::by_throughput). The background is filtered over the ray's footprint `f`.
+// A ray that does not search reads nothing in the search (`lookup::march`), and both kinds
+// read their colour at one site.
 fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
 #ifdef PRISM_SEARCH
-    if throughput < SEARCH_MIN_THROUGHPUT {
-        return by_direction(dir);
-    }
     let probe = probes[material.probe_slot];
-    let hit = lookup::search(environment, environment_sampler, nearest_sampler, origin - probe.centre.xyz, dir);
-    if hit.escaped {
+    let o = origin - probe.centre.xyz;
+    let searched = throughput >= SEARCH_MIN_THROUGHPUT;
+    let found = lookup::march(environment, nearest_sampler, o, dir, searched);
+    if searched && found.escaped {
         return lookup::background(probe, sky, environment_sampler, dir, f);
     }
-    return hit.texel.rgb;
+    // By direction: the texel along `dir` itself.
+    let at = select(dir, o + found.t * dir, searched);
+    return lookup::fetch(environment, environment_sampler, at, dir).rgb;
 #else
     return by_direction(dir);
 #endif

@@ -196,12 +196,14 @@ pub fn lookup(cube: &impl CubeTexture, lookup: CubeLookup, origin: Vec3, dir: Ve
 pub const HIT_TOLERANCE: f32 = 0.03;
 
 /// The search of [`CubeLookup::Search`]: the filtered texel (radiance, distance) the ray hits,
-/// or `None` if it escapes. Mirrors `search` in `lookup.wgsl` step for step: the march and the
-/// refinement read the nearest texel's exact distance ([`CubeTexture::nearest`]; a filtered
-/// distance blends the two sides of a silhouette into a surface that is not there), the hit's
-/// colour is filtered. The linear march keeps the first two crossings, then at most two
-/// brackets are refined (the first crossing, then the second or the bracket past the last
-/// step), so a silhouette costs one refinement more, never one per step.
+/// or `None` if it escapes. Mirrors `march` and `search` in `lookup.wgsl` step for step: the
+/// march and the refinement read the nearest texel's exact distance
+/// ([`CubeTexture::nearest`]; a filtered distance blends the two sides of a silhouette into a
+/// surface that is not there), the hit's colour is filtered. The linear march refines each of
+/// its first two crossings as it reaches it and stops at the first that holds a surface; past
+/// the last step, the bracket up to the surface the centre sees is refined if fewer than two
+/// were. So a silhouette costs one refinement more, never one per step, and a near hit stops
+/// the march early.
 pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, secant: u32) -> Option<Vec4> {
     let o = origin;
     let f = |t: f32| {
@@ -212,19 +214,22 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
     let scale = o.length().max(1e-3);
     // Start in front of the stored surface (the object's own point, excluded from its probe).
     let (mut t_a, mut f_a) = (0.0, f(0.0).0.min(-1e-4));
-    let mut brackets = Vec::with_capacity(2);
+    let hit_colour = |t: Option<f32>| t.map(|t| fetch(cube, o + t * dir, dir));
+    let mut crossings = 0;
     for k in 1..=linear {
         let s = k as f32 / (linear + 1) as f32;
         let t = scale * s / (1.0 - s);
         let (fk, _) = f(t);
-        if fk >= 0.0 && f_a < 0.0 && brackets.len() < 2 {
-            brackets.push(((t_a, f_a), (t, fk)));
+        if fk >= 0.0 && f_a < 0.0 && crossings < 2 {
+            crossings += 1;
+            if let Some(hit) = refine(&f, (t_a, f_a), (t, fk), secant) {
+                return hit_colour(hit);
+            }
         }
         (t_a, f_a) = (t, fk);
     }
     // Beyond the last step the surface the centre sees along `dir` bounds the ray (nothing if
     // the last step is still behind an occluder, or only background lies that way).
-    let mut tail = None;
     if f_a < 0.0 {
         let far = cube.nearest(dir).w;
         let b = o.dot(dir);
@@ -233,14 +238,13 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
             let t = (-b + disc.sqrt()).max(t_a);
             let (ft, d) = f(t);
             if ft < 0.0 {
-                tail = (!is_background(d)).then_some(t);
-            } else if brackets.len() < 2 {
-                brackets.push(((t_a, f_a), (t, ft)));
+                return hit_colour((!is_background(d)).then_some(t));
+            } else if crossings < 2 {
+                return hit_colour(refine(&f, (t_a, f_a), (t, ft), secant).flatten());
             }
         }
     }
-    let hit = brackets.into_iter().find_map(|(a, b)| refine(&f, a, b, secant)).unwrap_or(tail)?;
-    Some(fetch(cube, o + hit * dir, dir))
+    None
 }
 
 /// Regula falsi on the bracket `a` (in front, `f < 0`) to `b` (behind, `f ≥ 0`): `Some(t)` of
@@ -359,6 +363,43 @@ mod tests {
         assert_eq!(down.truncate(), Vec3::ONE);
         // The ray's origin at the probe centre: a plain lookup.
         assert_eq!(search(&Open, Vec3::ZERO, -Vec3::Y, 4, 0).unwrap().w, 1.0);
+    }
+
+    /// Counts the distances a search reads.
+    struct Counting<'a, T>(&'a T, std::cell::Cell<u32>);
+
+    impl<T: CubeTexture> CubeTexture for Counting<'_, T> {
+        fn sample(&self, dir: Vec3) -> Vec4 {
+            self.0.sample(dir)
+        }
+        fn nearest(&self, dir: Vec3) -> Vec4 {
+            self.1.set(self.1.get() + 1);
+            self.0.nearest(dir)
+        }
+    }
+
+    /// The search stops at its first hit: a ray that meets the floor before the first step
+    /// reads 7 distances (the start, one step, 4 secant steps and the final one) where marching
+    /// every step before refining read 14, and finds the floor where its geometry puts it; a
+    /// ray to the sky reads 10 (the start, 8 steps, the tail's far distance). The shader's
+    /// `march` is the same schedule, written so that a SIMD group stops when its rays all
+    /// have their answer.
+    #[test]
+    fn a_near_hit_stops_the_march() {
+        let count = |o: Vec3, d: Vec3| {
+            let c = Counting(&Open, std::cell::Cell::new(0));
+            let hit = search(&c, o, d, 8, 4);
+            (hit, c.1.get())
+        };
+        let o = Vec3::new(0.0, -0.9, 0.0);
+        let (near, near_reads) = count(o, Vec3::new(0.2, -1.0, 0.0).normalize());
+        let (sky, sky_reads) = count(o, Vec3::Y);
+        assert_eq!(near.unwrap().truncate(), Vec3::ONE);
+        // The floor point (0.0196, -1, 0) is 1.0002 from the centre.
+        assert!((near.unwrap().w - 1.0002).abs() < 1e-3, "{near:?}");
+        assert_eq!(near_reads, 7);
+        assert_eq!(sky, None);
+        assert_eq!(sky_reads, 10);
     }
 
     #[test]
