@@ -67,10 +67,10 @@ const DONE: u32 = 5u;
 // march and refinement read exact distances through the nearest-texel sampler `n` (a filtered
 // distance blends the two sides of a silhouette into a surface that is not there).
 //
-// Same texels, same arithmetic, same answer as the CPU twin, which marches every step and
-// then refines at most two brackets (the first crossing, then the second or the bracket past
-// the last step); here each bracket is refined as soon as the march reaches it and the search
-// stops at its first hit. Written as one loop with one texel read per turn, because a SIMD
+// Same texels, same arithmetic, same answer as the CPU twin, step for step: at most two
+// brackets are refined (the first crossing, then the second or the bracket past the last
+// step), each as soon as the march reaches it, and the search stops at its first hit (before
+// 2026-12-16 it marched every step, then refined: the same answer). Written as one loop with one texel read per turn, because a SIMD
 // lane that has its answer leaves a loop, and the loop ends when its group's lanes have all
 // left: software rasterisers (llvmpipe) run both sides of every `if` for every lane, so a
 // search written as straight code costs every step of it on every pixel, even one whose
