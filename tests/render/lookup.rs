@@ -141,8 +141,17 @@ fn mismatch(
     (bad.len() as f32 / compared.max(1) as f32, compared)
 }
 
-fn mirror_with(r: &mut HeadlessRenderer, lookup: CubeLookup) -> MeshMaterial3d<RefractiveMaterial> {
-    refractive(r, RefractiveMaterial { lookup, ..RefractiveMaterial::mirror() })
+/// A mirror of `shape` with `lookup` and its own probe of `resolution`² faces, at `transform`.
+fn spawn_mirror(
+    r: &mut HeadlessRenderer,
+    shape: impl Into<Mesh>,
+    lookup: CubeLookup,
+    resolution: u32,
+    transform: Transform,
+) -> Entity {
+    let shape = mesh(r, shape);
+    let mirror = refractive(r, RefractiveMaterial { lookup, ..RefractiveMaterial::mirror() });
+    r.world_mut().spawn((shape, mirror, ReflectionProbe { resolution, ..default() }, transform)).id()
 }
 
 /// A mirror sphere resting on a checker floor: its reflection of the floor, near the contact
@@ -162,17 +171,7 @@ fn sphere_on_floor_reflects_the_floor_where_ray_tracing_does() {
     for lookup in [CubeLookup::default(), CubeLookup::Centre] {
         let mut r = renderer();
         floor.spawn(&mut r);
-        let sphere = mesh(&mut r, sphere(radius));
-        let mirror = mirror_with(&mut r, lookup);
-        let probe = r
-            .world_mut()
-            .spawn((
-                sphere,
-                mirror,
-                ReflectionProbe { resolution: 128, ..default() },
-                Transform::from_translation(centre),
-            ))
-            .id();
+        let probe = spawn_mirror(&mut r, sphere(radius), lookup, 128, Transform::from_translation(centre));
         let camera = spawn_camera(&mut r, Vec3::new(0.3, 0.55, 2.1), Vec3::new(0.0, 0.25, 0.0));
         warm_up(&mut r);
         r.step(2);
@@ -263,14 +262,13 @@ fn flat_mirror_face_reflects_like_a_planar_mirror() {
     let normal = rotation * Vec3::Z;
     let mut r = renderer();
     floor.spawn(&mut r);
-    let slab = mesh(&mut r, Cuboid::from_size(half * 2.0));
-    let mirror = mirror_with(&mut r, CubeLookup::default());
-    r.world_mut().spawn((
-        slab,
-        mirror,
-        ReflectionProbe { resolution: 128, ..default() },
+    spawn_mirror(
+        &mut r,
+        Cuboid::from_size(half * 2.0),
+        CubeLookup::default(),
+        128,
         Transform::from_translation(centre).with_rotation(rotation),
-    ));
+    );
     let camera = spawn_camera(&mut r, Vec3::new(0.4, 0.9, 2.4), Vec3::new(0.0, 0.45, 0.0));
     warm_up(&mut r);
     r.step(2);
@@ -353,14 +351,7 @@ fn escaping_rays_show_the_sky_exactly() {
     let (centre, radius) = (Vec3::ZERO, 0.5);
     let (box_centre, box_half) = (Vec3::new(0.75, 0.1, 0.2), 0.2);
     spawn_box(&mut r, box_centre, box_half * 2.0, Vec3::new(0.05, 0.05, 0.05));
-    let sphere = mesh(&mut r, sphere(radius));
-    let mirror = mirror_with(&mut r, CubeLookup::default());
-    r.world_mut().spawn((
-        sphere,
-        mirror,
-        ReflectionProbe { resolution: 64, ..default() },
-        Transform::IDENTITY,
-    ));
+    spawn_mirror(&mut r, sphere(radius), CubeLookup::default(), 64, Transform::IDENTITY);
     let camera = Transform::from_xyz(0.4, 0.2, 2.2).looking_at(Vec3::new(0.2, 0.0, 0.0), Vec3::Y);
     let image = render_under_sky(&mut r, camera, sky);
     let eye = camera.translation;
@@ -441,14 +432,7 @@ fn curved_mirrors_show_the_sky_averaged_over_each_pixel() {
     let mut r = renderer();
     let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
     let (centre, radius) = (Vec3::ZERO, 0.5);
-    let sphere = mesh(&mut r, sphere(radius));
-    let mirror = mirror_with(&mut r, CubeLookup::mirror());
-    r.world_mut().spawn((
-        sphere,
-        mirror,
-        ReflectionProbe { resolution: 32, ..default() },
-        Transform::IDENTITY,
-    ));
+    spawn_mirror(&mut r, sphere(radius), CubeLookup::mirror(), 32, Transform::IDENTITY);
     let camera = Transform::from_xyz(0.3, 0.4, 2.2).looking_at(Vec3::ZERO, Vec3::Y);
     let image = render_under_sky(&mut r, camera, sky);
     let eye = camera.translation;
@@ -501,23 +485,15 @@ fn searches_stay_finite_where_approximations_break() {
     let mut r = renderer();
     // A thin wall through the sphere's centre (and its probe's).
     spawn_box_sized(&mut r, Vec3::ZERO, Vec3::new(3.0, 3.0, 0.02), Vec3::new(0.7, 0.5, 0.2));
-    let sphere = mesh(&mut r, sphere(0.5));
-    let mirror = mirror_with(&mut r, CubeLookup::default());
-    r.world_mut().spawn((
-        sphere,
-        mirror,
-        ReflectionProbe { resolution: 32, ..default() },
-        Transform::IDENTITY,
-    ));
+    spawn_mirror(&mut r, sphere(0.5), CubeLookup::default(), 32, Transform::IDENTITY);
     // A mirror floor seen at grazing angles.
-    let floor = mesh(&mut r, Plane3d::new(Vec3::Y, Vec2::splat(3.0)).mesh());
-    let floor_mirror = mirror_with(&mut r, CubeLookup::Search { linear_steps: 4, secant_steps: 2 });
-    r.world_mut().spawn((
-        floor,
-        floor_mirror,
-        ReflectionProbe { resolution: 32, ..default() },
+    spawn_mirror(
+        &mut r,
+        Plane3d::new(Vec3::Y, Vec2::splat(3.0)).mesh(),
+        CubeLookup::Search { linear_steps: 4, secant_steps: 2 },
+        32,
         Transform::from_xyz(0.0, -0.6, 0.0),
-    ));
+    );
     spawn_camera(&mut r, Vec3::new(0.8, -0.45, 2.5), Vec3::new(0.0, -0.1, 0.0));
     warm_up(&mut r);
     for frame in 0..6 {
