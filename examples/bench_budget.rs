@@ -133,7 +133,7 @@ fn pose(r: &mut HeadlessRenderer, camera: Entity, i: u32, frames: u32, moving: b
 fn set_updates(r: &mut HeadlessRenderer, update: ProbeUpdate) {
     let mut q = r.world_mut().query::<&mut ReflectionProbe>();
     for mut p in q.iter_mut(r.world_mut()) {
-        // `Once` probes are the plugin's exit maps (Suzanne's).
+        // `Once` probes keep their mode.
         if p.update != update && p.update != ProbeUpdate::Once {
             p.update = update;
         }

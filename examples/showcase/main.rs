@@ -186,7 +186,7 @@ fn keys(
     if keys.just_pressed(KeyCode::KeyP) {
         for mut p in &mut probes {
             p.update = match p.update {
-                // Exit maps' probes capture once; they are not the scene's.
+                // Probes that capture once keep their mode.
                 ProbeUpdate::Once => continue,
                 ProbeUpdate::Paused => ProbeUpdate::EveryFrame,
                 _ => ProbeUpdate::Paused,

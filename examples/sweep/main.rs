@@ -29,7 +29,7 @@ use bevy_prism::optics::{CubeLookup, DispersionSampling, ExitSurface};
 use clap::Parser;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 10] = [
+const SCENES: [&str; 11] = [
     "mirror_glass",
     "seed_scene",
     "glass_suzanne",
@@ -40,6 +40,7 @@ const SCENES: [&str; 10] = [
     "tilted_slab",
     "glass_slab",
     "glass_bunny",
+    "turned_suzanne",
 ];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.

@@ -1,175 +1,150 @@
-//! Exit maps: the distance-and-normal cubemap of a mesh, for [`ExitSurface::Mesh`].
+//! Exit maps: the layered distance-and-normal cube map of a mesh, for [`ExitSurface::Mesh`].
 //!
 //! For every mesh that a [`RefractiveMaterial`](super::RefractiveMaterial) needs as an exit
-//! surface, the plugin spawns a copy of the mesh with no transform on a render layer of its
-//! own, drawn with a material that outputs its outward normal, and an ordinary
-//! [`ReflectionProbe`] at the centre of its bounding box that sees only that layer (both
-//! faces: from inside, the object's surface is its back). The probe's cubemap is then the
-//! object's distance map (alpha) and normal map (rgb) in its local space, valid however the
-//! object later moves, turns or scales. It captures a few frames ([`ProbeUpdate::Once`]), then
-//! freezes: an exit map costs nothing per frame. When no entity uses the mesh any more, both are despawned.
+//! surface, the plugin builds a [`LayeredExitMap`] on the CPU from the mesh's triangles (every
+//! surface each texel's direction crosses, seen from the centre of its bounding box; see
+//! [`crate::optics::exit_map`] for the technique and where it breaks) and uploads it as a 2D
+//! array texture. It is built once per mesh, in the mesh's local space, so it holds however the
+//! object later moves, turns or scales, and costs nothing per frame. A mesh that changes is
+//! built again; when no entity uses a mesh any more its map is dropped.
 //!
-//! The map is exact for shapes every surface point of which its centre sees (star-shaped,
-//! as most convex-ish models are). A concavity hidden from the centre, or a part thinner than
-//! a texel, is where it breaks: the search then finds the nearer surface or misses the thin
-//! part.
+//! Texture layout (`Rgba16Float`, [`EXIT_MAP_RESOLUTION`]² per face): array layer `face` holds
+//! the [`LAYERS`] signed distances of each texel, layer `6 (k + 1) + face` the outward normal
+//! of crossing `k` (rgb). Faces and texels follow [`crate::cubemap::face_uv`].
 //!
 //! [`ExitSurface::Mesh`]: crate::optics::ExitSurface::Mesh
 
-use bevy::asset::embedded_asset;
-use bevy::camera::visibility::RenderLayers;
-use bevy::mesh::MeshVertexBufferLayoutRef;
-use bevy::pbr::{MaterialPipeline, MaterialPipelineKey};
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
-use bevy::render::render_resource::{AsBindGroup, RenderPipelineDescriptor, SpecializedMeshPipelineError};
-use bevy::shader::ShaderRef;
+use bevy::render::render_resource::{
+    Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
+};
 
-use crate::probe::{ProbeBackground, ProbeCubemap, ProbeSchedule, ProbeUpdate, ReflectionProbe};
+use crate::optics::exit_map::{LAYERS, LayeredExitMap};
 
 /// Face size of exit maps.
 pub const EXIT_MAP_RESOLUTION: u32 = 128;
 
-/// Captures of every face before an exit map is used (pipelines that compile late leave the
-/// first ones empty).
-const CAPTURES: u32 = 3;
-
-/// The first render layer of exit maps (one layer per mesh from here up).
-pub const EXIT_MAP_FIRST_LAYER: usize = 48;
-
-/// Outputs the outward normal: the exit map's colour.
-#[derive(Asset, AsBindGroup, TypePath, Clone, Default)]
-pub(super) struct ExitNormalMaterial {}
-
-impl Material for ExitNormalMaterial {
-    fn fragment_shader() -> ShaderRef {
-        "embedded://bevy_prism/material/exit_normal.wgsl".into()
-    }
-
-    fn specialize(
-        _: &MaterialPipeline,
-        descriptor: &mut RenderPipelineDescriptor,
-        _: &MeshVertexBufferLayoutRef,
-        _: MaterialPipelineKey<Self>,
-    ) -> Result<(), SpecializedMeshPipelineError> {
-        // Seen from its centre, the object's surface is its inside.
-        descriptor.primitive.cull_mode = None;
-        Ok(())
-    }
-
-    fn enable_shadows() -> bool {
-        false
-    }
-
-    fn enable_prepass() -> bool {
-        false
-    }
-}
-
-struct ExitMap {
-    probe: Entity,
-    object: Entity,
-    /// Centre of the mesh's bounding box (local space).
-    centre: Vec3,
-    /// Whether its probe has captured every face [`CAPTURES`] times (it is a
-    /// [`ProbeUpdate::Once`] probe, frozen after that with the default budget).
-    ready: bool,
+/// A built exit map: its texture, and the sphere (local centre, radius) that holds the mesh.
+#[derive(Clone)]
+struct Built {
+    image: Handle<Image>,
+    sphere: Vec4,
 }
 
 /// The exit maps, by mesh.
 #[derive(Resource, Default)]
 pub(super) struct ExitMaps {
-    maps: HashMap<AssetId<Mesh>, ExitMap>,
+    maps: HashMap<AssetId<Mesh>, Option<Built>>,
     /// Meshes the materials asked for this frame.
-    wanted: HashMap<AssetId<Mesh>, Handle<Mesh>>,
-    next_layer: usize,
+    wanted: HashMap<AssetId<Mesh>, Entity>,
 }
 
 impl ExitMaps {
-    /// The exit map of `mesh` (its cubemap and centre) once it has been captured; asks for it
-    /// otherwise.
-    pub fn get(
-        &mut self,
-        mesh: &Handle<Mesh>,
-        cubemaps: &Query<&ProbeCubemap>,
-    ) -> Option<(Handle<Image>, Vec3)> {
-        self.wanted.insert(mesh.id(), mesh.clone());
-        let map = self.maps.get(&mesh.id())?;
-        let cubemap = cubemaps.get(map.probe).ok()?;
-        map.ready.then(|| (cubemap.image.clone(), map.centre))
+    /// The exit map of `mesh` (its texture, and the centre and radius of the sphere holding
+    /// the mesh) once it is built; asks for it otherwise (`entity` names it in errors).
+    pub fn get(&mut self, mesh: &Handle<Mesh>, entity: Entity) -> Option<(Handle<Image>, Vec4)> {
+        self.wanted.entry(mesh.id()).or_insert(entity);
+        let built = self.maps.get(&mesh.id())?.as_ref()?;
+        Some((built.image.clone(), built.sphere))
     }
 }
 
 pub(super) fn plugin(app: &mut App) {
-    embedded_asset!(app, "exit_normal.wgsl");
-    app.add_plugins(MaterialPlugin::<ExitNormalMaterial>::default()).init_resource::<ExitMaps>();
+    app.init_resource::<ExitMaps>();
 }
 
-/// Spawns the exit maps asked for last frame, marks the captured ones, removes unused ones.
+/// Builds the exit maps asked for last frame, forgets those of changed meshes, drops unused ones.
 pub(super) fn update_exit_maps(
-    mut commands: Commands,
     mut maps: ResMut<ExitMaps>,
     meshes: Res<Assets<Mesh>>,
-    mut normal_materials: ResMut<Assets<ExitNormalMaterial>>,
-    schedules: Query<&ProbeSchedule>,
-    mut material: Local<Option<Handle<ExitNormalMaterial>>>,
+    mut images: ResMut<Assets<Image>>,
+    mut events: MessageReader<AssetEvent<Mesh>>,
 ) {
     let maps = &mut *maps;
-    let wanted = core::mem::take(&mut maps.wanted);
-    maps.maps.retain(|mesh, map| {
-        let keep = wanted.contains_key(mesh);
-        if !keep {
-            commands.entity(map.probe).try_despawn();
-            commands.entity(map.object).try_despawn();
-        }
-        keep
-    });
-    for (mesh, map) in maps.maps.iter_mut().filter(|(_, m)| !m.ready) {
-        if schedules.get(map.probe).is_ok_and(|s| s.ready || s.captures.iter().all(|&c| c >= CAPTURES)) {
-            map.ready = true;
-            debug!("exit map of mesh {mesh} captured");
+    for event in events.read() {
+        if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
+            maps.maps.remove(id);
         }
     }
-    let material = material.get_or_insert_with(|| normal_materials.add(ExitNormalMaterial {})).clone();
-    for (id, handle) in wanted {
+    let wanted = core::mem::take(&mut maps.wanted);
+    maps.maps.retain(|mesh, _| wanted.contains_key(mesh));
+    for (id, entity) in wanted {
         if maps.maps.contains_key(&id) {
             continue;
         }
-        let Some(positions) = meshes.get(id).and_then(super::mesh_positions) else { continue };
-        let Some((lo, hi)) = positions.iter().fold(None, |acc: Option<(Vec3, Vec3)>, p| {
-            Some(acc.map_or((*p, *p), |(lo, hi)| (lo.min(*p), hi.max(*p))))
-        }) else {
-            continue;
+        // Not loaded yet: asked again next frame.
+        let Some(mesh) = meshes.get(id) else { continue };
+        let built = match triangles(mesh) {
+            Ok((positions, normals, tris)) => {
+                LayeredExitMap::build(&positions, normals.as_deref(), &tris, EXIT_MAP_RESOLUTION)
+                    .ok_or_else(|| "it has no triangle of non-zero area with finite vertices".to_string())
+            }
+            Err(why) => Err(why),
         };
-        let (centre, radius) = ((lo + hi) / 2.0, ((hi - lo) / 2.0).length().max(1e-4));
-        let layer = RenderLayers::from_layers(&[EXIT_MAP_FIRST_LAYER + maps.next_layer]);
-        maps.next_layer += 1;
-        let object = commands
-            .spawn((
-                Name::new(format!("exit map object of mesh {id}")),
-                Mesh3d(handle),
-                MeshMaterial3d(material.clone()),
-                Transform::IDENTITY,
-                layer.clone(),
-            ))
-            .id();
-        let probe = commands
-            .spawn((
-                Name::new(format!("exit map probe of mesh {id}")),
-                ReflectionProbe {
-                    resolution: EXIT_MAP_RESOLUTION,
-                    near: 1e-3 * radius,
-                    far: 4.0 * radius,
-                    background: ProbeBackground::Color(Color::BLACK),
-                    capture_layers: Some(layer.clone()),
-                    // Captured once (the object is still, alone on its layer), then frozen.
-                    update: ProbeUpdate::Once,
-                    ..default()
-                },
-                Transform::from_translation(centre),
-                layer,
-            ))
-            .id();
-        maps.maps.insert(id, ExitMap { probe, object, centre, ready: false });
+        let built = match built {
+            Ok(map) => {
+                debug!("exit map of mesh {id} built");
+                Some(Built { sphere: map.centre.extend(map.radius), image: images.add(image(&map)) })
+            }
+            Err(why) => {
+                error!(
+                    "RefractiveMaterial of {entity}: ExitSurface::Mesh needs the mesh's triangles, but mesh {id} \
+                     gives none ({why}); it refracts at one interface"
+                );
+                None
+            }
+        };
+        maps.maps.insert(id, built);
     }
+}
+
+/// Positions, normals (if any) and triangles of a triangle-list mesh kept in the main world.
+fn triangles(mesh: &Mesh) -> Result<(Vec<Vec3>, Option<Vec<Vec3>>, Vec<[u32; 3]>), String> {
+    if mesh.primitive_topology() != PrimitiveTopology::TriangleList {
+        return Err(format!("its topology is {:?}, not a triangle list", mesh.primitive_topology()));
+    }
+    let vec3s = |name| match mesh.attribute(name) {
+        Some(VertexAttributeValues::Float32x3(p)) => {
+            Some(p.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>())
+        }
+        _ => None,
+    };
+    let positions = vec3s(Mesh::ATTRIBUTE_POSITION).ok_or("it has no Float32x3 positions")?;
+    let tris = match mesh.indices() {
+        Some(Indices::U32(i)) => i.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        Some(Indices::U16(i)) => i.chunks_exact(3).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32]).collect(),
+        None => (0..positions.len() as u32 / 3).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect(),
+    };
+    Ok((positions, vec3s(Mesh::ATTRIBUTE_NORMAL), tris))
+}
+
+/// The map as a texture in the layout of the module docs.
+fn image(map: &LayeredExitMap) -> Image {
+    let n = map.resolution as usize;
+    let texel = |v: [f32; 4]| v.map(|c| half::f16::from_f32(c).to_bits());
+    let mut data: Vec<u16> = Vec::with_capacity(4 * 6 * (1 + LAYERS) * n * n);
+    for slot in 0..=LAYERS {
+        for layers in &map.texels {
+            data.extend(texel(match slot {
+                0 => layers.map(|c| c.distance),
+                k => layers[k - 1].normal.extend(0.0).to_array(),
+            }));
+        }
+    }
+    let bytes = data.iter().flat_map(|h| h.to_le_bytes()).collect();
+    let size =
+        Extent3d { width: n as u32, height: n as u32, depth_or_array_layers: (6 * (1 + LAYERS)) as u32 };
+    let mut image = Image::new(
+        size,
+        TextureDimension::D2,
+        bytes,
+        TextureFormat::Rgba16Float,
+        RenderAssetUsages::RENDER_WORLD,
+    );
+    image.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::D2Array), ..default() });
+    image
 }

@@ -98,7 +98,7 @@ mod probes;
 
 pub use capture_lod::{CAPTURE_MIRROR_SEARCH, CaptureShading};
 
-pub use exit_map::{EXIT_MAP_FIRST_LAYER, EXIT_MAP_RESOLUTION};
+pub use exit_map::EXIT_MAP_RESOLUTION;
 
 pub use probes::{PROBE_TABLE, ProbeRow};
 
@@ -177,11 +177,15 @@ pub struct RefractiveMaterial {
     pub internal_bounces: u32,
     /// The exit model in use: `exit` resolved for the entity's mesh; set by the plugin.
     pub exit_resolved: ExitSurface,
-    /// The mesh's distance-and-normal cubemap, for [`ExitSurface::Mesh`]; set by the plugin.
-    #[texture(5, dimension = "cube")]
+    /// The mesh's layered distance-and-normal cube map, for [`ExitSurface::Mesh`]
+    /// ([`crate::optics::exit_map`]), as a 2D array texture of [`EXIT_MAP_RESOLUTION`]² faces:
+    /// layer `face` holds each texel's four signed distances, layer `6 (k + 1) + face` the
+    /// normal of crossing `k`; set by the plugin.
+    #[texture(5, dimension = "2d_array")]
     pub exit_map: Option<Handle<Image>>,
-    /// The exit map's centre in the mesh's local space; set by the plugin.
-    pub exit_map_centre: Vec3,
+    /// The sphere that holds the mesh, in its local space (`xyz` centre, `w` radius): where
+    /// the exit map is seen from, and where its rays end; set by the plugin.
+    pub exit_map_sphere: Vec4,
     /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
     #[texture(1, dimension = "cube")]
     #[sampler(2)]
@@ -230,7 +234,7 @@ impl RefractiveMaterial {
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
             exit_resolved: ExitSurface::None,
             exit_map: None,
-            exit_map_centre: Vec3::ZERO,
+            exit_map_sphere: Vec4::ZERO,
             environment: None,
             sky: None,
             probe_slot: None,
@@ -379,7 +383,7 @@ pub struct RefractiveMaterialUniform {
     /// Row of the probe table (0 without a probe; then the shader does not read the table).
     pub probe_slot: u32,
     /// Exit surface, local space: sphere `xyz` centre, `w` radius; box `xyz` centre; mesh
-    /// `xyz` the exit map's centre.
+    /// the sphere that holds it (the exit map's centre, `w` its radius).
     pub exit_a: Vec4,
     /// Exit surface: box half extents.
     pub exit_b: Vec4,
@@ -405,7 +409,7 @@ impl AsBindGroupShaderType<RefractiveMaterialUniform> for RefractiveMaterial {
             exit_a: match self.exit_resolved {
                 ExitSurface::Sphere { centre, radius } => centre.extend(radius),
                 ExitSurface::Box { centre, .. } => centre.extend(0.0),
-                ExitSurface::Mesh => self.exit_map_centre.extend(0.0),
+                ExitSurface::Mesh => self.exit_map_sphere,
                 _ => Vec4::ZERO,
             },
             exit_b: match self.exit_resolved {

@@ -131,7 +131,7 @@ pub(super) fn update_probe_table(
 struct Binding {
     probe: Option<(Handle<Image>, Option<Handle<Image>>, Option<u32>)>,
     exit: ExitSurface,
-    exit_map: Option<(Handle<Image>, Vec3)>,
+    exit_map: Option<(Handle<Image>, Vec4)>,
 }
 
 impl Binding {
@@ -145,7 +145,7 @@ impl Binding {
         probe
             && m.exit_resolved == self.exit
             && m.exit_map.as_ref().map(|h| h.id()) == map.map(|m| m.0)
-            && map.is_none_or(|(_, c)| m.exit_map_centre == c)
+            && map.is_none_or(|(_, c)| m.exit_map_sphere == c)
     }
 
     fn apply(&self, m: &mut RefractiveMaterial) {
@@ -156,8 +156,8 @@ impl Binding {
         }
         m.exit_resolved = self.exit;
         m.exit_map = self.exit_map.as_ref().map(|(h, _)| h.clone());
-        if let Some((_, centre)) = self.exit_map {
-            m.exit_map_centre = centre;
+        if let Some((_, sphere)) = self.exit_map {
+            m.exit_map_sphere = sphere;
         }
     }
 }
@@ -220,7 +220,6 @@ pub(super) fn bind_materials(
         Without<super::capture_lod::CaptureTwin>,
     >,
     probes: Query<(&ProbeCubemap, &ProbeSky)>,
-    cubemaps: Query<&ProbeCubemap>,
     parents: Query<&ChildOf>,
     table: Res<ProbeTable>,
     meshes: Res<Assets<Mesh>>,
@@ -260,11 +259,11 @@ pub(super) fn bind_materials(
             (other, _) => other,
         };
         let exit_map = match (exit, mesh) {
-            (ExitSurface::Mesh, Some(mesh)) => exit_maps.get(&mesh.0, &cubemaps),
+            (ExitSurface::Mesh, Some(mesh)) => exit_maps.get(&mesh.0, entity),
             _ => None,
         };
         if exit == ExitSurface::Mesh && exit_map.is_none() {
-            // Until its exit map is captured, the object refracts at one interface.
+            // Until its exit map is built, the object refracts at one interface.
             exit = ExitSurface::None;
         }
         let binding = Binding { probe, exit, exit_map };

@@ -25,8 +25,8 @@ struct RefractiveMaterial {
     reflectance: f32,
     base_color_mix: f32,
     probe_slot: u32,
-    // Exit surface (local space): sphere xyz centre, w radius; box xyz centre; mesh xyz the
-    // exit map's centre.
+    // Exit surface (local space): sphere xyz centre, w radius; box xyz centre; mesh: the
+    // sphere that holds it (the exit map's centre and radius).
     exit_a: vec4<f32>,
     // Box half extents.
     exit_b: vec4<f32>,
@@ -39,7 +39,7 @@ struct RefractiveMaterial {
 @group(#{MATERIAL_BIND_GROUP}) @binding(2) var environment_sampler: sampler;
 @group(#{MATERIAL_BIND_GROUP}) @binding(3) var sky: texture_cube<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(4) var<storage, read> probes: array<lookup::Probe>;
-@group(#{MATERIAL_BIND_GROUP}) @binding(5) var exit_map: texture_cube<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(5) var exit_map: texture_2d_array<f32>;
 // Binding 6 is a placeholder texture that carries the nearest-texel sampler 7.
 @group(#{MATERIAL_BIND_GROUP}) @binding(7) var nearest_sampler: sampler;
 
@@ -108,12 +108,8 @@ fn exit_local(o: vec3<f32>, d: vec3<f32>) -> exit::Exit {
 #else if PRISM_EXIT == 2
     return exit::box_exit(o, d, material.exit_a.xyz, material.exit_b.xyz);
 #else
-    // The object's own distance map, searched from inside: alpha is the distance from its
-    // centre to the surface, rgb the local outward normal there.
-    let hit = lookup::search(exit_map, environment_sampler, nearest_sampler, o - material.exit_a.xyz, d);
-    let normal = hit.texel.rgb;
-    let len = length(normal);
-    return exit::Exit(hit.t, select(d, normal / max(len, 1e-12), len > 0.1), !hit.escaped);
+    // The object's own layered distance map (exit_map.rs), from the sphere that holds it.
+    return exit::exit_map_exit(exit_map, o - material.exit_a.xyz, d, material.exit_a.w);
 #endif
 }
 
@@ -196,7 +192,7 @@ fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lo
 // light; `bounces` exits are followed. The first exit is written apart from the later ones:
 // its ray takes its footprint from its own derivatives (every pixel of a quad gets there: no
 // branch yet), later ones reuse it; and later exits of a sphere never search.
-fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, space: ObjectSpace) -> vec3<f32> {
+fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, entered: bool, space: ObjectSpace) -> vec3<f32> {
     var x = inner_exit(origin, dir, vec3(1.0), ior, space);
     let f_ray = lookup::footprint(x.ray_d);
     var out = vec3(0.0);
@@ -209,13 +205,19 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
             out += x.weight * x.share * later_exit_radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
         }
     }
+    // Light that came in leaves again: what is still inside after the last exit followed
+    // leaves along its direction, read by direction (placed approximately, not lost). From an
+    // eye inside a path can be trapped for good.
+    if x.ok && entered {
+        out += x.inner_weight * finite(by_direction(x.inner_d));
+    }
     return out;
 }
 #endif
 
 // optics::SurfaceOptics::shade_through
 @fragment
-fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
+fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @location(0) vec4<f32> {
     let to_surface = in.world_position.xyz - view.world_position;
     let eye_distance = length(to_surface);
     let incident = to_surface / max(eye_distance, 1e-20);
@@ -227,10 +229,16 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     } else {
         n = -incident;
     }
-    // Seen from behind the surface (a back face: the eye is inside the medium).
-    let inside = dot(n, incident) > 0.0;
+    // Seen from behind the surface (a back face: the eye is inside the medium). Both the
+    // triangle and the interpolated normal must say so: near a silhouette a front face's
+    // interpolated normal can point away from the eye, which is a shading artefact, not an eye
+    // inside (such a normal is mirrored about the view plane to face the eye).
+    let away = dot(n, incident) > 0.0;
+    let inside = away && !front_facing;
     if inside {
         n = -n;
+    } else if away {
+        n -= 2.0 * dot(n, incident) * incident;
     }
     let cos_i = clamp(-dot(n, incident), 0.0, 1.0);
     let position = in.world_position.xyz;
@@ -285,7 +293,7 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
             bounces = #{PRISM_BOUNCES}u;
             into = 1.0 - f;
         }
-        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, space));
+        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, !inside, space));
 #else
         let n_i = select(1.0, ior, inside);
         let n_t = select(ior, 1.0, inside);

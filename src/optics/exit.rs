@@ -7,19 +7,23 @@
 //! point), and a reflected part, which stays inside for the next exit, up to
 //! [`internal_bounces`](crate::RefractiveMaterial::internal_bounces) more times. Beyond the
 //! critical angle everything is reflected (total internal reflection). Light keeps
-//! `exp(−σ·ℓ)` along each inner segment of length `ℓ` (Beer–Lambert); what is still inside
-//! after the last bounce is dropped, so no light is ever created.
+//! `exp(−σ·ℓ)` along each inner segment of length `ℓ` (Beer–Lambert). Light that came in from
+//! outside leaves again (run its path backwards), so what is still inside after the last
+//! bounce leaves along its direction, read by direction: placed approximately, never lost,
+//! never created (the weights of the rays that leave sum to at most one). With the eye inside
+//! a path can be trapped for good, and that rest is dropped.
 //!
 //! Exit models, from the cheapest:
 //! - [`ExitSurface::None`]: one interface (the refracted ray looks up the environment from the
 //!   entry point), the seed report's model;
 //! - [`ExitSurface::Sphere`], [`ExitSurface::Box`]: analytic proxies in the mesh's local space,
 //!   exact for spheres and boxes, the cheapest model for near-convex meshes;
-//! - [`ExitSurface::Mesh`]: the object's own distance-and-normal cubemap, captured once in its
-//!   local space (Szirmay-Kalos et al., "Approximate Ray-Tracing on the GPU with Distance
-//!   Impostors", 2005: the same distance search as the environment lookups, inside out). Exact
-//!   for shapes every point of whose surface the map's centre sees; concavities the centre does
-//!   not see (an ear behind a head) and parts thinner than a texel are where it breaks;
+//! - [`ExitSurface::Mesh`]: the object's own layered distance-and-normal cube map
+//!   ([`super::exit_map`]: every surface each direction from its centre crosses, as in
+//!   Umenhoffer et al., GPU Gems 3 ch. 17, 2007), built once in its local space from its
+//!   triangles. It sees concavities and parts hidden from the centre (an ear behind a head);
+//!   parts thinner than a march step and directions that cross the surface more than four
+//!   times are where it breaks;
 //! - [`ExitSurface::Auto`]: the plugin picks one of those from the entity's mesh.
 
 use bevy::math::{Quat, Vec3};
@@ -45,7 +49,7 @@ pub enum ExitSurface {
         /// Half the size along each local axis.
         half_extents: Vec3,
     },
-    /// The mesh itself, through its distance-and-normal cubemap.
+    /// The mesh itself, through its layered distance-and-normal cube map ([`super::exit_map`]).
     Mesh,
     /// Chosen by the plugin from the entity's mesh ([`resolve`](Self::resolve)): a sphere if
     /// every vertex lies on the sphere that touches its bounding cube, a box if every vertex
@@ -171,13 +175,20 @@ pub struct InnerPath {
     pub bounces: u32,
     /// Absorption coefficient per unit length, per channel.
     pub absorption: Vec3,
+    /// Whether the light came in from outside (the eye is outside). Then what is still inside
+    /// after the last bounce leaves along its ray: light that entered leaves again (run the
+    /// path backwards), only where is approximate. A path from an eye inside can be trapped for
+    /// good (total internal reflection between parallel faces), and its rest is dropped.
+    pub entered: bool,
 }
 
 impl InnerPath {
     /// The radiance that leaves `interior` for a ray travelling inside it from `origin` along
     /// unit `dir` that carries `throughput` of the pixel's light, `env(origin, direction,
     /// throughput)` giving what a ray leaving the object sees (see
-    /// [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through)).
+    /// [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through)). With
+    /// [`entered`](Self::entered), the light still inside after the last bounce is looked up
+    /// along the inner ray with throughput 0 (by direction).
     pub fn radiance(
         &self,
         interior: &dyn Interior,
@@ -203,7 +214,8 @@ impl InnerPath {
             weight *= f;
             (o, d) = (p, inner);
         }
-        out
+        // What is still inside leaves along its direction, read by direction (throughput 0).
+        if self.entered { out + weight * env(o, d, 0.0) } else { out }
     }
 
     /// At an exit with outward `normal`: the transmitted direction (none on total internal
@@ -223,7 +235,7 @@ mod tests {
     use super::*;
 
     fn path(ior: f32, bounces: u32) -> InnerPath {
-        InnerPath { ior, fresnel: FresnelModel::Exact, bounces, absorption: Vec3::ZERO }
+        InnerPath { ior, fresnel: FresnelModel::Exact, bounces, absorption: Vec3::ZERO, entered: true }
     }
 
     #[test]
@@ -342,10 +354,15 @@ mod tests {
         let (exit, out) = seen.borrow()[0];
         assert!(out.abs_diff_eq(incident, 1e-5), "leaves parallel: {out}");
         assert!((exit.y + 0.5).abs() < 1e-5);
-        assert!(light.x < 1.0 && light.x > 0.9, "one exit keeps 1 − F: {light}");
-        // More bounces add light, never beyond what came in.
+        // The rest (F) leaves along the ray reflected inside, read by direction (throughput
+        // 0): with a white world, all the light that came in.
+        let (_, rest) = seen.borrow()[1];
+        assert!(rest.abs_diff_eq(Vec3::new(inside.x, -inside.y, inside.z), 1e-5), "{rest}");
+        assert_eq!(seen.borrow().len(), 2);
+        assert!((light.x - 1.0).abs() < 1e-5, "1 − F out, F along the inner ray: {light}");
+        // More bounces: never beyond what came in.
         let more = path(1.5, 8).radiance(&slab, Vec3::new(0.0, 0.5, 0.0), inside, 1.0, &env);
-        assert!(more.x > light.x && more.x <= 1.0 + 1e-5, "{more}");
+        assert!(more.x <= 1.0 + 1e-5, "{more}");
         // IOR 1: straight through, all of it.
         let s = SphereInterior { centre: Vec3::ZERO, radius: 1.0 };
         let d = Vec3::new(0.3, -0.2, -1.0).normalize();

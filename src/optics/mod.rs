@@ -19,6 +19,7 @@
 //!   (attenuation colour reached after the attenuation distance).
 
 pub mod exit;
+pub mod exit_map;
 pub mod lookup;
 
 use bevy::math::{Vec3, Vec4};
@@ -301,6 +302,7 @@ impl SurfaceOptics {
                     fresnel: self.fresnel,
                     bounces: self.internal_bounces,
                     absorption: self.absorption,
+                    entered: !inside,
                 };
                 if inside && let Some(interior) = interior {
                     // The eye is inside: this point is an exit; what reflects stays inside.

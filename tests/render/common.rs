@@ -197,7 +197,7 @@ pub fn compare_within(
     (compared, bad)
 }
 
-/// Sets `update` on every probe but the `Once` ones (the plugin's exit-map probes).
+/// Sets `update` on every probe but the `Once` ones (which the budget tests watch).
 pub fn set_probe_updates(r: &mut HeadlessRenderer, update: ProbeUpdate) {
     let mut q = r.world_mut().query::<&mut ReflectionProbe>();
     for mut p in q.iter_mut(r.world_mut()) {

@@ -213,6 +213,11 @@ fn regression_glass_bunny() {
     assert_within_recorded_flip("glass_bunny");
 }
 
+#[test]
+fn regression_turned_suzanne() {
+    assert_within_recorded_flip("turned_suzanne");
+}
+
 /// Reflections of reflections build up one generation per frame: in the seed scene (mirrors
 /// and glass seeing each other) one captured frame leaves the other objects black in each
 /// reflection, four come closer to the path tracer. (Between the facing mirrors the lookup from

@@ -235,6 +235,54 @@ fn glass_slab_shifts_the_wall_in_parallel() {
     assert!(shift > 0.05, "the scene must shift the wall visibly ({shift})");
 }
 
+/// One mesh of two glass boxes, the smaller one behind the larger as the centre of the mesh's
+/// bounding box (inside the larger) sees it: the exit map keeps every surface each direction
+/// crosses, so the wall through the hidden box lies where exact tracing of that box puts it
+/// (a map of the nearest surface alone saw the larger box's face there, and no box at all).
+#[test]
+fn a_mesh_part_hidden_from_the_exit_maps_centre_refracts_as_traced() {
+    let wall = checker_wall(1.2, 0.15, 40);
+    let (big, small) = (
+        (Vec3::new(-0.25, 0.0, 0.0), Vec3::new(0.35, 0.3, 0.3)),
+        (Vec3::new(0.5, 0.0, 0.0), Vec3::new(0.15, 0.3, 0.3)),
+    );
+    let mut object = Cuboid::from_size(big.1 * 2.0).mesh().build().translated_by(big.0);
+    object.merge(&Cuboid::from_size(small.1 * 2.0).mesh().build().translated_by(small.0)).unwrap();
+    let material = glass(1.5, ExitSurface::Auto);
+    let optics = material.optics();
+    let (_, view, camera) = render(&wall, object, Transform::IDENTITY, material, Vec3::new(0.9, 0.15, 2.0));
+    assert_eq!(bad_texels(&view), (0, 0));
+    let interior = BoxInterior { centre: small.0, rotation: Quat::IDENTITY, half: small.1 };
+    // Only the pixels whose ray enters the small box first.
+    let entry = move |o: Vec3, d: Vec3| {
+        let t = hit_oriented_box(o, d, small.0, Quat::IDENTITY, small.1)?;
+        if hit_oriented_box(o, d, big.0, Quat::IDENTITY, big.1).is_some_and(|t_big| t_big < t) {
+            return None;
+        }
+        let local = o + d * t - small.0;
+        let axis = (local.abs() / small.1).max_position();
+        let mut n = Vec3::ZERO;
+        n[axis] = local[axis].signum();
+        Some((t, n))
+    };
+    let through = predict(&wall, &interior, entry, &optics, &camera, Vec3::ZERO);
+    let in_small = |x, y| entry(camera.translation, pixel_ray(&camera, x, y, VIEW)).and(through(x, y));
+    // Within a pixel of where tracing puts each edge.
+    let (mut n, mut wrong) = (0, 0);
+    for y in 1..VIEW - 1 {
+        for x in 1..VIEW - 1 {
+            let Some((lo, hi)) = envelope_within(&in_small, x, y, 1) else { continue };
+            n += 1;
+            let got = rgb(view.get(x, y));
+            wrong += (got.cmplt(lo - 0.08).any() || got.cmpgt(hi + 0.08).any()) as usize;
+        }
+    }
+    let share = wrong as f32 / n.max(1) as f32;
+    // Measured: 0.8 % of 842 off; 25.8 % with only the nearest surface kept in the map.
+    assert!(n > 300, "only {n} pixels see the small box");
+    assert!(share < 0.05, "{:.1} % of the {n} pixels through the hidden box off", share * 100.0);
+}
+
 /// A diamond-index cube (turned so that light meets its faces obliquely) reflects inside
 /// totally where ray tracing predicts it, and no pixel is brighter than the brightest thing
 /// the scene shows. (A ball cannot show it: a chord meets both surfaces at the same angle.)
@@ -265,6 +313,7 @@ fn diamond_cube_reflects_inside_and_creates_no_light() {
         fresnel: bevy_prism::optics::FresnelModel::Exact,
         bounces: 0,
         absorption: Vec3::ZERO,
+        entered: true,
     };
     let trapped = (0..VIEW * VIEW)
         .filter(|i| {
