@@ -232,9 +232,12 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     // Seen from behind the surface (a back face: the eye is inside the medium). Both the
     // triangle and the interpolated normal must say so: near a silhouette a front face's
     // interpolated normal can point away from the eye, which is a shading artefact, not an eye
-    // inside (such a normal is mirrored about the view plane to face the eye).
+    // inside (such a normal is mirrored about the view plane to face the eye). A transform
+    // with a negative determinant turns the triangles' winding over.
+    let m = mesh_functions::get_world_from_local(in.instance_index);
+    let turned_over = determinant(mat3x3(m[0].xyz, m[1].xyz, m[2].xyz)) < 0.0;
     let away = dot(n, incident) > 0.0;
-    let inside = away && !front_facing;
+    let inside = away && front_facing == turned_over;
     if inside {
         n = -n;
     } else if away {

@@ -61,7 +61,8 @@ pub struct LayeredExitMap {
     pub resolution: u32,
     /// Centre of the mesh's bounding box, where the map is seen from.
     pub centre: Vec3,
-    /// Radius of the sphere around `centre` that holds the mesh.
+    /// Radius of the sphere around `centre` that holds the mesh (its farthest vertex, plus
+    /// 2⁻⁹ for the half-float rounding of stored distances).
     pub radius: f32,
     /// Per texel (face, row, column in [`face_uv`] order): its crossings, nearest first.
     pub texels: Vec<[Crossing; LAYERS]>,
@@ -86,7 +87,10 @@ impl LayeredExitMap {
             return None;
         }
         let centre = (lo + hi) / 2.0;
-        let radius = tris.iter().flat_map(|t| t.p).fold(0.0f32, |r, p| r.max(p.distance(centre))).max(1e-6);
+        // A little beyond the farthest vertex: the shader reads distances as half floats,
+        // which round by up to 2⁻¹¹, and its march must end outside every stored crossing.
+        let farthest = tris.iter().flat_map(|t| t.p).fold(0.0f32, |r, p| r.max(p.distance(centre)));
+        let radius = farthest.max(1e-6) * (1.0 + 1.0 / 512.0);
         let bvh = Bvh::new(tris);
         let n = resolution as usize;
         let mut texels = Vec::with_capacity(6 * n * n);
@@ -180,7 +184,7 @@ impl Interior for LayeredExitMap {
             let (nearer, _) = self.classify(p);
             let layers = &self.texels[self.texel(p)];
             for k in [nearer.wrapping_sub(1), nearer] {
-                let Some(c) = layers.get(k).filter(|c| !is_background(c.distance)) else { continue };
+                let Some(c) = layers.get(k).filter(|c| !is_background(c.distance.abs())) else { continue };
                 let miss = (c.distance.abs() - r).abs();
                 if best.is_none_or(|(b, _)| miss < b) {
                     best = Some((miss, *c));
@@ -203,11 +207,24 @@ impl Interior for LayeredExitMap {
 }
 
 /// Sorts `hits` (distance, outward normal, leaving) and keeps the first `LAYERS − 1` crossings
-/// and the last (so that a direction with too many still ends outside); crossings of the same
-/// kind closer than `merge` (a ray through an edge hits both triangles) count once.
+/// and the last (so that a direction with too many still ends outside). Two crossings closer
+/// than `merge` are one: of the same kind (a ray through an edge hits both triangles), the
+/// first counts; of opposite kinds (a ray that grazes a silhouette edge enters and leaves at
+/// once, in either order), neither does.
 fn keep_layers(hits: &mut Vec<(f32, Vec3, bool)>, merge: f32) -> [Crossing; LAYERS] {
     hits.sort_by(|a, b| a.0.total_cmp(&b.0));
-    hits.dedup_by(|b, a| b.2 == a.2 && b.0 - a.0 < merge);
+    let mut merged: Vec<(f32, Vec3, bool)> = Vec::with_capacity(hits.len());
+    for hit in hits.drain(..) {
+        match merged.last() {
+            Some(last) if hit.0 - last.0 < merge => {
+                if last.2 != hit.2 {
+                    merged.pop();
+                }
+            }
+            _ => merged.push(hit),
+        }
+    }
+    *hits = merged;
     let mut out = [Crossing::NONE; LAYERS];
     let kept = hits.len().min(LAYERS);
     for (slot, hit) in out.iter_mut().zip(hits.iter().take(kept - kept.min(1))) {
@@ -374,7 +391,7 @@ mod tests {
     #[test]
     fn a_sphere_mesh_exits_where_the_sphere_does() {
         let map = map_of(&Sphere::new(0.5).mesh().uv(64, 32), 64);
-        assert!(map.centre.length() < 1e-5 && (map.radius - 0.5).abs() < 1e-4, "{map:?}");
+        assert!(map.centre.length() < 1e-5 && (map.radius - 0.5).abs() < 2e-3, "{map:?}");
         let sphere = SphereInterior { centre: Vec3::ZERO, radius: 0.5 };
         for (o, d) in [
             (Vec3::ZERO, Vec3::X),

@@ -274,7 +274,11 @@ impl SurfaceOptics {
     /// `env(origin, direction, throughput)` also gets the fraction of the pixel's light the
     /// ray carries: the shader searches only rays of at least
     /// [`SEARCH_MIN_THROUGHPUT`](lookup::SEARCH_MIN_THROUGHPUT) and reads the others by
-    /// direction ([`lookup::by_throughput`] builds such an `env`).
+    /// direction ([`lookup::by_throughput`] builds such an `env`). The eye is inside where
+    /// `normal` faces away from it: give the surface's true normal. (The shader also asks the
+    /// rasteriser whether it sees a back face, and treats a front face whose interpolated
+    /// normal turns away as seen from outside, with that normal mirrored about the view
+    /// plane; for true normals the two agree.)
     pub fn shade_through(
         &self,
         position: Vec3,

@@ -350,29 +350,34 @@ fn exits_stay_finite_where_approximations_break() {
     assert!(share < 0.02, "IOR 1 shows {:.1} % of the wall wrong", share * 100.0);
     // Inside a glass cube, directions whose every component is below cos θc = 0.745 are
     // trapped by total internal reflection on every face: black, as in reality; elsewhere the
-    // view is not.
-    let (mut r, view, camera) = render(
-        &wall,
-        Cuboid::new(2.0, 2.0, 2.0).into(),
-        Transform::IDENTITY,
-        RefractiveMaterial { internal_bounces: 3, ..glass(1.5, ExitSurface::Auto) },
-        Vec3::new(0.3, 0.2, 0.5),
-    );
-    r.step(1);
-    assert_eq!(view.non_finite_count(), 0);
-    let cos_critical = (1.0f32 - (1.0 / 1.5f32).powi(2)).sqrt();
-    let mut trapped_black = 0;
-    for y in 0..VIEW {
-        for x in 0..VIEW {
-            let d = pixel_ray(&camera, x, y, VIEW);
-            let black = bevy_prism::optics::luminance(rgb(view.get(x, y))) < 1e-3;
-            if d.abs().max_element() > cos_critical + 0.02 {
-                assert!(!black, "inside a box: pixel ({x}, {y}) along {d} can leave but is black");
+    // view is not. Also with the cube mirrored (a negative scale turns its triangles over).
+    for transform in [Transform::IDENTITY, Transform::from_scale(Vec3::new(-1.0, 1.0, 1.0))] {
+        let (mut r, view, camera) = render(
+            &wall,
+            Cuboid::new(2.0, 2.0, 2.0).into(),
+            transform,
+            RefractiveMaterial { internal_bounces: 3, ..glass(1.5, ExitSurface::Auto) },
+            Vec3::new(0.3, 0.2, 0.5),
+        );
+        r.step(1);
+        assert_eq!(view.non_finite_count(), 0);
+        let cos_critical = (1.0f32 - (1.0 / 1.5f32).powi(2)).sqrt();
+        let mut trapped_black = 0;
+        for y in 0..VIEW {
+            for x in 0..VIEW {
+                let d = pixel_ray(&camera, x, y, VIEW);
+                let black = bevy_prism::optics::luminance(rgb(view.get(x, y))) < 1e-3;
+                if d.abs().max_element() > cos_critical + 0.02 {
+                    assert!(
+                        !black,
+                        "inside a box ({transform:?}): pixel ({x}, {y}) along {d} can leave but is black"
+                    );
+                }
+                trapped_black += (black && d.abs().max_element() < cos_critical - 0.02) as usize;
             }
-            trapped_black += (black && d.abs().max_element() < cos_critical - 0.02) as usize;
         }
+        assert!(trapped_black > 100, "{transform:?}: {trapped_black}");
     }
-    assert!(trapped_black > 100, "{trapped_black}");
     let cases: [(&str, Mesh, Transform, Vec3); 3] = [
         ("grazing rim", sphere(0.5), Transform::from_xyz(0.49, 0.0, 0.0), Vec3::new(0.0, 0.0, 2.5)),
         (
@@ -391,7 +396,7 @@ fn exits_stay_finite_where_approximations_break() {
     for (label, object, transform, eye) in cases {
         let material = RefractiveMaterial { internal_bounces: 3, ..glass(1.5, ExitSurface::Auto) };
         let (mut r, view, _) = render(&wall, object, transform, material, eye);
-        r.step(4); // the torus's exit map is captured a few frames in
+        r.step(4); // and a few frames later, with the torus's exit map built
         let view2 = r.read_main_view().unwrap();
         for v in [&view, &view2] {
             let black =
