@@ -206,10 +206,17 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
         }
     }
     // Light that came in leaves again: what is still inside after the last exit followed
-    // leaves along its direction, read by direction (placed approximately, not lost). From an
-    // eye inside a path can be trapped for good.
+    // leaves, read by direction (placed approximately, not lost): through one more exit of a
+    // sphere or box, refracted there (along the reflected ray under total internal
+    // reflection), or along its inner ray for an exit map (one more exit would be a march).
+    // From an eye inside a path can be trapped for good.
     if x.ok && entered {
+#if PRISM_EXIT == 3
         out += x.inner_weight * finite(by_direction(x.inner_d));
+#else
+        let last = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, space);
+        out += last.weight * finite(by_direction(select(last.inner_d, last.ray_d, last.share > 0.0)));
+#endif
     }
     return out;
 }

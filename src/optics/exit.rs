@@ -9,9 +9,11 @@
 //! critical angle everything is reflected (total internal reflection). Light keeps
 //! `exp(−σ·ℓ)` along each inner segment of length `ℓ` (Beer–Lambert). Light that came in from
 //! outside leaves again (run its path backwards), so what is still inside after the last
-//! bounce leaves along its direction, read by direction: placed approximately, never lost,
-//! never created (the weights of the rays that leave sum to at most one). With the eye inside
-//! a path can be trapped for good, and that rest is dropped.
+//! bounce leaves, read by direction: through one more exit of a sphere or box (all of it,
+//! refracted there), along its inner ray for a mesh's exit map (one more exit would cost a
+//! march). It is placed approximately, never lost, never created (the weights of the rays
+//! that leave sum to at most one). With the eye inside a path can be trapped for good, and
+//! that rest is dropped.
 //!
 //! Exit models, from the cheapest:
 //! - [`ExitSurface::None`]: one interface (the refracted ray looks up the environment from the
@@ -105,6 +107,13 @@ pub trait Interior {
     /// Distance along `dir` (unit) from `origin` (inside) to where the ray leaves, and the
     /// outward unit normal there; `None` if it never leaves (origin outside, degenerate shape).
     fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)>;
+
+    /// Whether an exit is computed in closed form (spheres, boxes: no search). Then the light
+    /// still inside after the last bounce leaves through one more exit; otherwise along its
+    /// inner ray (see [`InnerPath::radiance`]).
+    fn analytic(&self) -> bool {
+        true
+    }
 }
 
 /// A sphere in world space.
@@ -188,7 +197,8 @@ impl InnerPath {
     /// throughput)` giving what a ray leaving the object sees (see
     /// [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through)). With
     /// [`entered`](Self::entered), the light still inside after the last bounce is looked up
-    /// along the inner ray with throughput 0 (by direction).
+    /// with throughput 0 (by direction): where it leaves through one more exit if the interior
+    /// is [`analytic`](Interior::analytic), else along its inner ray.
     pub fn radiance(
         &self,
         interior: &dyn Interior,
@@ -214,8 +224,21 @@ impl InnerPath {
             weight *= f;
             (o, d) = (p, inner);
         }
-        // What is still inside leaves along its direction, read by direction (throughput 0).
-        if self.entered { out + weight * env(o, d, 0.0) } else { out }
+        if !self.entered {
+            return out;
+        }
+        // What is still inside leaves, read by direction (throughput 0): through one more exit
+        // of an analytic proxy, refracted there (along the reflected ray under total internal
+        // reflection), or along its inner ray.
+        match interior.exit(o, d).filter(|_| interior.analytic()) {
+            Some((t, normal)) => {
+                let (transmitted, _, inner) = self.split(d, normal);
+                out + weight
+                    * (-self.absorption * t).exp()
+                    * env(o + t * d, transmitted.unwrap_or(inner), 0.0)
+            }
+            None => out + weight * env(o, d, 0.0),
+        }
     }
 
     /// At an exit with outward `normal`: the transmitted direction (none on total internal
@@ -354,12 +377,13 @@ mod tests {
         let (exit, out) = seen.borrow()[0];
         assert!(out.abs_diff_eq(incident, 1e-5), "leaves parallel: {out}");
         assert!((exit.y + 0.5).abs() < 1e-5);
-        // The rest (F) leaves along the ray reflected inside, read by direction (throughput
-        // 0): with a white world, all the light that came in.
-        let (_, rest) = seen.borrow()[1];
-        assert!(rest.abs_diff_eq(Vec3::new(inside.x, -inside.y, inside.z), 1e-5), "{rest}");
+        // The rest (F), reflected inside, leaves through the next exit (the top face), read by
+        // direction (throughput 0): with a white world, all the light that came in.
+        let (top, rest) = seen.borrow()[1];
+        assert!(rest.abs_diff_eq(Vec3::new(incident.x, -incident.y, incident.z), 1e-5), "{rest}");
+        assert!((top.y - 0.5).abs() < 1e-5, "{top}");
         assert_eq!(seen.borrow().len(), 2);
-        assert!((light.x - 1.0).abs() < 1e-5, "1 − F out, F along the inner ray: {light}");
+        assert!((light.x - 1.0).abs() < 1e-5, "1 − F out, F through the next exit: {light}");
         // More bounces: never beyond what came in.
         let more = path(1.5, 8).radiance(&slab, Vec3::new(0.0, 0.5, 0.0), inside, 1.0, &env);
         assert!(more.x <= 1.0 + 1e-5, "{more}");

@@ -204,6 +204,11 @@ impl Interior for LayeredExitMap {
         let t = if disc >= 0.0 { root.clamp(lo, hi) } else { hi };
         Some((t, crossing.normal))
     }
+
+    /// One more exit would be a march: the light still inside leaves along its inner ray.
+    fn analytic(&self) -> bool {
+        false
+    }
 }
 
 /// Sorts `hits` (distance, outward normal, leaving) and keeps the first `LAYERS − 1` crossings
