@@ -38,6 +38,10 @@ pub struct MethodArgs {
     /// reflections; default) or full (the materials as they are)
     #[arg(long)]
     pub capture: Option<String>,
+    /// Whether mirrors' searched rays trace through the nearest other glass sphere or box:
+    /// on (default) or off
+    #[arg(long)]
+    pub neighbour: Option<String>,
 }
 
 impl MethodArgs {
@@ -59,6 +63,7 @@ impl MethodArgs {
             ("--exit", self.exit.as_deref()),
             ("--internal-bounces", self.internal_bounces.as_deref()),
             ("--capture", self.capture.as_deref()),
+            ("--neighbour", self.neighbour.as_deref()),
         ];
         for (flag, value) in options {
             if let Some(value) = value {

@@ -29,7 +29,7 @@ use bevy_prism::optics::{CubeLookup, DispersionSampling, ExitSurface};
 use clap::Parser;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 11] = [
+const SCENES: [&str; 12] = [
     "mirror_glass",
     "seed_scene",
     "glass_suzanne",
@@ -41,6 +41,7 @@ const SCENES: [&str; 11] = [
     "glass_slab",
     "glass_bunny",
     "turned_suzanne",
+    "glass_in_mirror",
 ];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.
@@ -102,6 +103,7 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     }
     let full = bevy_prism::material::CaptureShading::Full;
     list.push(knob("full shading in captures".into(), Method { capture_shading: full, ..d.clone() }));
+    list.push(knob("no neighbour tracing".into(), Method { neighbour: false, ..d.clone() }));
     list.push(knob(
         "one interface (no exit surface)".into(),
         Method { exit: ExitSurface::None, ..d.clone() },

@@ -51,6 +51,9 @@ pub struct Method {
     pub internal_bounces: u32,
     /// How probes' captures shade mirrors and glass.
     pub capture_shading: CaptureShading,
+    /// Whether mirrors' searched rays trace through the nearest other glass sphere or box
+    /// ([`RefractiveMaterial::trace_neighbour`](crate::RefractiveMaterial::trace_neighbour)).
+    pub neighbour: bool,
     /// A name for tables; [`label`](Self::label) describes the knobs when empty.
     pub name: String,
 }
@@ -72,6 +75,7 @@ impl Default for Method {
             exit: ExitSurface::Auto,
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
             capture_shading: CaptureShading::Simplified,
+            neighbour: true,
             name: String::new(),
         }
     }
@@ -110,6 +114,7 @@ impl Method {
         let res = self.resolution.map_or_else(|| "scene res".to_string(), |r| format!("{r}²"));
         let near = self.near.map_or_else(String::new, |n| format!(" near {n}"));
         let capture = if self.capture_shading == CaptureShading::Full { " capture:full" } else { "" };
+        let capture = if self.neighbour { capture.to_string() } else { format!("{capture} no-neighbour") };
         format!(
             "prism {res}{near} {} {} {}b {} exit:{}+{}{capture}",
             fresnel_name(self.fresnel),
@@ -177,6 +182,13 @@ impl Method {
                     "simple" => CaptureShading::Simplified,
                     "full" => CaptureShading::Full,
                     _ => return Err(format!("--capture {value:?}: expected simple or full")),
+                }
+            }
+            "--neighbour" => {
+                self.neighbour = match value {
+                    "on" => true,
+                    "off" => false,
+                    _ => return Err(format!("--neighbour {value:?}: expected on or off")),
                 }
             }
             "--bounces" => {

@@ -229,6 +229,7 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
                 tint: rgb(tint),
                 fresnel: method.fresnel,
                 lookup: method.lookup.unwrap_or(mirror.lookup),
+                trace_neighbour: method.neighbour,
                 ..mirror
             }
         }

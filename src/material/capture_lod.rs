@@ -9,7 +9,7 @@
 //! copies 844 ms, and no mean score of the sweep moves by more than 0.001; README, "Accuracy
 //! and speed"). So each entity with a [`RefractiveMaterial`] gets a hidden child, its
 //! *capture twin*: the same mesh with a copy of the material that follows no internal
-//! reflection (its exit surface is kept) and looks up by direction ([`CubeLookup::Centre`])
+//! reflection (its exit surface is kept), traces no neighbour, and looks up by direction ([`CubeLookup::Centre`])
 //! if it is glass, with a short search ([`CAPTURE_MIRROR_SEARCH`]) if it is a mirror. After
 //! visibility, capture views draw the twin in place of the original and every other view
 //! draws only the original. Twins cast no shadows and follow their material one
@@ -72,7 +72,8 @@ pub(super) fn plugin(app: &mut App) {
 }
 
 /// The material a capture draws in place of `original`: dielectrics look up by direction,
-/// mirrors search with at most [`CAPTURE_MIRROR_SEARCH`]; no internal reflection.
+/// mirrors search with at most [`CAPTURE_MIRROR_SEARCH`]; no internal reflection, no
+/// neighbour traced through.
 fn simplified(original: &RefractiveMaterial) -> RefractiveMaterial {
     let lookup = match (original.lookup, CAPTURE_MIRROR_SEARCH) {
         (
@@ -83,7 +84,15 @@ fn simplified(original: &RefractiveMaterial) -> RefractiveMaterial {
         }
         _ => CubeLookup::Centre,
     };
-    RefractiveMaterial { lookup, internal_bounces: 0, ..original.clone() }
+    RefractiveMaterial {
+        lookup,
+        internal_bounces: 0,
+        trace_neighbour: false,
+        neighbour: None,
+        neighbour_environment: None,
+        neighbour_sky: None,
+        ..original.clone()
+    }
 }
 
 /// The search mirrors use at most in captures. Not the centre lookup: a mirror that sees

@@ -16,6 +16,17 @@ struct Probe {
     sky: vec4<f32>,
     clear: vec4<f32>,
     sky_from_world: mat3x3<f32>,
+    // The object at the probe, for other materials' rays that meet it (neighbour.wgsl): its
+    // transforms, shape (sphere: a = centre, radius; box: a = centre, b = half extents) and
+    // optics (x: n_d, y: reflectance, z: base colour blend).
+    object_from_world: mat4x4<f32>,
+    world_from_object: mat4x4<f32>,
+    object_a: vec4<f32>,
+    object_b: vec4<f32>,
+    object_optics: vec4<f32>,
+    object_tint: vec4<f32>,
+    object_base: vec4<f32>,
+    object_absorption: vec4<f32>,
 }
 
 // cubemap::is_background: half of the largest finite half float.

@@ -15,6 +15,10 @@
 //!   reflection keeps inside is followed for
 //!   [`internal_bounces`](RefractiveMaterial::internal_bounces) more exits (see
 //!   [`optics::exit`]). [`ExitSurface::None`] is the seed report's single interface.
+//! - **Neighbours** ([`RefractiveMaterial::trace_neighbour`], on for mirrors): a searched ray
+//!   that meets the nearest other probe's glass sphere or box is traced through its exact shape and
+//!   shaded from that object's own probe, not read as this probe's centre saw it (glass and
+//!   mirrors look different from every point; see [`optics::neighbour`]).
 //! - **Fresnel.** Reflection is weighted by `F` and refraction by `1 − F`, so no energy is
 //!   created: exact unpolarised dielectric Fresnel by default (Born & Wolf §1.5.2), Schlick's
 //!   approximation (Schlick 1994), or the seed report's `1 − N·V`. The mirror `reflectance`
@@ -175,6 +179,17 @@ pub struct RefractiveMaterial {
     /// reflection, gain from 4; inside a sphere every exit after the first reads the cubemap by
     /// direction, so there more bounces cost little.
     pub internal_bounces: u32,
+    /// Whether rays that search also trace through the nearest other probe's object when it
+    /// is a glass sphere or box (for a dielectric: a glass or mirror sphere or box) — its
+    /// exact shape, shaded from its own probe ([`optics::neighbour`]) — instead of reading
+    /// what this probe's centre saw of it, which is wrong for glass (and mirrors) seen from
+    /// anywhere else: a mirror's image of a glass ball. Needs a search
+    /// ([`CubeLookup::Search`]); the neighbour must carry its own
+    /// [`ReflectionProbe`](crate::ReflectionProbe) and a sphere or box exit. On for
+    /// [`mirror`](Self::mirror), off for the dielectric presets: software rasterisers pay the
+    /// neighbour's shading on every pixel of every searched ray (on llvmpipe the glass of
+    /// `mirror_glass` shaded about twice as slowly with it, for nothing there; README).
+    pub trace_neighbour: bool,
     /// The exit model in use: `exit` resolved for the entity's mesh; set by the plugin.
     pub exit_resolved: ExitSurface,
     /// The mesh's layered distance-and-normal cube map, for [`ExitSurface::Mesh`]
@@ -186,6 +201,16 @@ pub struct RefractiveMaterial {
     /// The sphere that holds the mesh, in its local space (`xyz` centre, `w` radius): where
     /// the exit map is seen from, and where its rays end; set by the plugin.
     pub exit_map_sphere: Vec4,
+    /// The neighbour traced through ([`trace_neighbour`](Self::trace_neighbour)): its row in
+    /// the probe table and its shape's model (a sphere or box; [`ExitSurface::None`]: none);
+    /// set by the plugin.
+    pub neighbour: Option<(u32, ExitSurface)>,
+    /// The neighbour's probe cubemap, for the rays that leave it; set by the plugin.
+    #[texture(8, dimension = "cube")]
+    pub neighbour_environment: Option<Handle<Image>>,
+    /// The neighbour's probe's skybox; set by the plugin.
+    #[texture(9, dimension = "cube")]
+    pub neighbour_sky: Option<Handle<Image>>,
     /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
     #[texture(1, dimension = "cube")]
     #[sampler(2)]
@@ -232,9 +257,13 @@ impl RefractiveMaterial {
             lookup: CubeLookup::mirror(),
             exit: ExitSurface::Auto,
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
+            trace_neighbour: true,
             exit_resolved: ExitSurface::None,
             exit_map: None,
             exit_map_sphere: Vec4::ZERO,
+            neighbour: None,
+            neighbour_environment: None,
+            neighbour_sky: None,
             environment: None,
             sky: None,
             probe_slot: None,
@@ -245,7 +274,14 @@ impl RefractiveMaterial {
 
     /// Schott N-BK7 crown glass: `n_d = 1.5168`, `V_d = 64.17`.
     pub fn glass() -> Self {
-        Self { reflectance: 0.0, ior: 1.5168, abbe: 64.17, lookup: CubeLookup::default(), ..Self::mirror() }
+        Self {
+            reflectance: 0.0,
+            ior: 1.5168,
+            abbe: 64.17,
+            lookup: CubeLookup::default(),
+            trace_neighbour: false,
+            ..Self::mirror()
+        }
     }
 
     /// Water at 20 °C: `n_d = 1.3334`, `V_d = 55.6`.
@@ -387,6 +423,8 @@ pub struct RefractiveMaterialUniform {
     pub exit_a: Vec4,
     /// Exit surface: box half extents.
     pub exit_b: Vec4,
+    /// Row of the probe table of the neighbour traced through (0 without one).
+    pub neighbour_slot: u32,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -416,6 +454,7 @@ impl AsBindGroupShaderType<RefractiveMaterialUniform> for RefractiveMaterial {
                 ExitSurface::Box { half_extents, .. } => half_extents.extend(0.0),
                 _ => Vec4::ZERO,
             },
+            neighbour_slot: self.neighbour.map_or(0, |(slot, _)| slot),
             samples,
         }
     }
@@ -448,6 +487,8 @@ pub struct RefractiveMaterialKey {
     /// [`ExitSurface::shader_index`] of the model in use (0: one interface), and the internal
     /// bounces after the first exit.
     pub exit: (u8, u8),
+    /// [`ExitSurface::shader_index`] of the neighbour traced through (0: none; 1 sphere, 2 box).
+    pub neighbour: u8,
 }
 
 impl From<&RefractiveMaterial> for RefractiveMaterialKey {
@@ -470,6 +511,18 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
                     Some((linear_steps as u8, secant_steps as u8))
                 }
                 _ => None,
+            },
+            neighbour: match material.neighbour {
+                Some((_, shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. })))
+                    if material.trace_neighbour
+                        && material.neighbour_environment.is_some()
+                        && material.environment.is_some()
+                        && matches!(material.lookup.sanitized().0, CubeLookup::Search { .. })
+                        && material.probe_slot.is_some() =>
+                {
+                    shape.shader_index() as u8
+                }
+                _ => 0,
             },
         }
     }
@@ -500,6 +553,10 @@ impl RefractiveMaterialKey {
         }
         if self.search.is_some() {
             defs.push("PRISM_SEARCH".into());
+        }
+        defs.push(ShaderDefVal::UInt("PRISM_NEIGHBOUR".into(), self.neighbour as u32));
+        if self.neighbour > 0 {
+            defs.push("PRISM_HAS_NEIGHBOUR".into());
         }
         // The mesh exit searches the object's own distance map, with the default steps when
         // the environment is looked up from the centre.
@@ -562,6 +619,7 @@ impl Plugin for RefractiveMaterialPlugin {
         load_shader_library!(app, "optics.wgsl");
         load_shader_library!(app, "lookup.wgsl");
         load_shader_library!(app, "exit.wgsl");
+        load_shader_library!(app, "neighbour.wgsl");
         embedded_asset!(app, "refractive.wgsl");
         app.add_plugins(MaterialPlugin::<RefractiveMaterial>::default())
             .register_type::<RefractiveMaterial>()

@@ -1,10 +1,13 @@
-//! Which probe a material samples, what the shader knows about each probe, and which exit
-//! surface a material uses for its entity's mesh.
+//! Which probe a material samples, what the shader knows about each probe, which exit
+//! surface a material uses for its entity's mesh, and which neighbour its rays trace through.
 //!
 //! [`bind_materials`] points every [`RefractiveMaterial`] at its entity's probe (the probe's
-//! cubemap, its sky and its slot in the probe table) and resolves its exit model. The probe table is one storage
+//! cubemap, its sky and its slot in the probe table), resolves its exit model, and names the
+//! neighbour its rays trace through (the nearest other probe whose own entity is a glass
+//! sphere or box, [`crate::optics::neighbour`]). The probe table is one storage
 //! buffer ([`PROBE_TABLE`], shared by every material) with a row per live probe: its world
-//! centre (the origin of distance searches) and its background (for rays that escape). Rows
+//! centre (the origin of distance searches), its background (for rays that escape) and the
+//! object at it (its transform, shape and optics, for rays of other materials that meet it). Rows
 //! are rewritten only when a probe moves or its background changes, so a moving probe
 //! re-prepares no material; only when the table outgrows its buffer are the materials that
 //! use it prepared again (once per doubling).
@@ -36,6 +39,24 @@ pub struct ProbeRow {
     pub clear: Vec4,
     /// World direction to skybox direction (Bevy's skybox `rotation⁻¹`).
     pub sky_from_world: Mat3,
+    /// The object at the probe (the probe entity's own glass or mirror sphere or box; zero
+    /// without one): local from world.
+    pub object_from_world: Mat4,
+    /// World from local.
+    pub world_from_object: Mat4,
+    /// Its shape in local space: sphere `xyz` centre, `w` radius; box `xyz` centre.
+    pub object_a: Vec4,
+    /// Box: `xyz` half extents.
+    pub object_b: Vec4,
+    /// `x`: index of refraction `n_d`; `y`: reflectance; `z`: base colour blend; `w`: 1 (the
+    /// shader's turn count for the rays that meet it: a loop bound it cannot see through).
+    pub object_optics: Vec4,
+    /// Linear tint.
+    pub object_tint: Vec4,
+    /// Linear base colour.
+    pub object_base: Vec4,
+    /// Absorption coefficient per unit length.
+    pub object_absorption: Vec4,
 }
 
 impl ProbeRow {
@@ -45,7 +66,29 @@ impl ProbeRow {
             sky: Vec3::splat(sky.brightness).extend(sky.skybox.is_some() as u32 as f32),
             clear: sky.clear.to_vec4(),
             sky_from_world: Mat3::from_quat(sky.rotation.inverse()),
+            ..default()
         }
+    }
+
+    /// The row with the object at the probe: `material` on the probe's own entity, whose
+    /// transform is `transform`; no object unless its exit is a sphere or box.
+    fn with_object(mut self, transform: &GlobalTransform, material: &RefractiveMaterial) -> Self {
+        let (a, b) = match material.exit_resolved {
+            ExitSurface::Sphere { centre, radius } => (centre.extend(radius), Vec4::ZERO),
+            ExitSurface::Box { centre, half_extents } => (centre.extend(0.0), half_extents.extend(0.0)),
+            _ => return self,
+        };
+        let world_from_object = transform.affine();
+        let o = material.optics();
+        self.object_from_world = Mat4::from(world_from_object.inverse());
+        self.world_from_object = Mat4::from(world_from_object);
+        self.object_a = a;
+        self.object_b = b;
+        self.object_optics = Vec4::new(material.sanitized().0.ior, o.reflectance, o.base_color_mix, 1.0);
+        self.object_tint = o.tint.extend(1.0);
+        self.object_base = o.base_color.extend(1.0);
+        self.object_absorption = o.absorption.extend(0.0);
+        self
     }
 }
 
@@ -55,6 +98,9 @@ pub(super) struct ProbeTable {
     slots: HashMap<Entity, u32>,
     free: Vec<u32>,
     rows: Vec<ProbeRow>,
+    /// Probes whose own entity is a sphere or box other materials can trace through: its
+    /// shape model, the probe's centre, and whether it is glass (else a mirror).
+    objects: HashMap<Entity, (ExitSurface, Vec3, bool)>,
 }
 
 impl ProbeTable {
@@ -78,7 +124,10 @@ pub(super) fn plugin(app: &mut App) {
 
 /// Keeps the probe table's rows in step with the probes.
 pub(super) fn update_probe_table(
-    probes: Query<(Entity, &GlobalTransform, &ProbeSky), With<ProbeCubemap>>,
+    probes: Query<
+        (Entity, &GlobalTransform, &ProbeSky, Option<&MeshMaterial3d<RefractiveMaterial>>),
+        With<ProbeCubemap>,
+    >,
     mut table: ResMut<ProbeTable>,
     mut buffers: ResMut<Assets<ShaderBuffer>>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
@@ -94,13 +143,21 @@ pub(super) fn update_probe_table(
     });
     let mut dirty = false;
     let old_rows = table.rows.len();
-    for (probe, transform, sky) in &probes {
+    table.objects.clear();
+    for (probe, transform, sky, material) in &probes {
         let slot = table.slot(probe) as usize;
         if slot >= table.rows.len() {
             let rows = (slot + 1).next_power_of_two().max(INITIAL_ROWS);
             table.rows.resize(rows, ProbeRow::default());
         }
-        let row = ProbeRow::new(transform.translation(), sky);
+        let mut row = ProbeRow::new(transform.translation(), sky);
+        if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
+            row = row.with_object(transform, material);
+            if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.exit_resolved {
+                let glass = material.optics().reflectance < 1.0;
+                table.objects.insert(probe, (shape, transform.translation(), glass));
+            }
+        }
         if table.rows[slot] != row {
             table.rows[slot] = row;
             dirty = true;
@@ -132,6 +189,8 @@ struct Binding {
     probe: Option<(Handle<Image>, Option<Handle<Image>>, Option<u32>)>,
     exit: ExitSurface,
     exit_map: Option<(Handle<Image>, Vec4)>,
+    /// The neighbour traced through: its table slot and shape, its cubemap and sky.
+    neighbour: Option<((u32, ExitSurface), Handle<Image>, Option<Handle<Image>>)>,
 }
 
 impl Binding {
@@ -142,7 +201,16 @@ impl Binding {
                 && m.probe_slot == *slot
         });
         let map = self.exit_map.as_ref().map(|(h, c)| (h.id(), *c));
+        let neighbour = match &self.neighbour {
+            None => m.neighbour.is_none(),
+            Some((n, cube, sky)) => {
+                m.neighbour == Some(*n)
+                    && m.neighbour_environment.as_ref().map(|h| h.id()) == Some(cube.id())
+                    && m.neighbour_sky == *sky
+            }
+        };
         probe
+            && neighbour
             && m.exit_resolved == self.exit
             && m.exit_map.as_ref().map(|h| h.id()) == map.map(|m| m.0)
             && map.is_none_or(|(_, c)| m.exit_map_sphere == c)
@@ -159,6 +227,9 @@ impl Binding {
         if let Some((_, sphere)) = self.exit_map {
             m.exit_map_sphere = sphere;
         }
+        m.neighbour = self.neighbour.as_ref().map(|(n, _, _)| *n);
+        m.neighbour_environment = self.neighbour.as_ref().map(|(_, cube, _)| cube.clone());
+        m.neighbour_sky = self.neighbour.as_ref().and_then(|(_, _, sky)| sky.clone());
     }
 }
 
@@ -178,6 +249,20 @@ fn probe_of(
         Some(UseProbe(p)) => Some(*p),
         None => core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| is_probe(*e)),
     }
+}
+
+/// The probe nearest to `probe` (not itself) whose own entity can be traced through, and its
+/// shape. A mirror's neighbour is glass: a lens image is what its cubemap gets most wrong
+/// (another mirror beside it moved no score, `facing_mirrors`); glass also traces a mirror
+/// (behind glass, a mirror's image moves with the eye too).
+fn nearest_neighbour(table: &ProbeTable, probe: Entity, mirror: bool) -> Option<(Entity, ExitSurface)> {
+    let centre = table.rows.get(*table.slots.get(&probe)? as usize)?.centre.truncate();
+    table
+        .objects
+        .iter()
+        .filter(|(q, (_, _, glass))| **q != probe && (*glass || !mirror))
+        .min_by(|a, b| centre.distance_squared(a.1.1).total_cmp(&centre.distance_squared(b.1.1)))
+        .map(|(q, (shape, _, _))| (*q, *shape))
 }
 
 /// Tags every entity drawn with a [`RefractiveMaterial`] as sampling its probe
@@ -237,8 +322,16 @@ pub(super) fn bind_materials(
     let mut bound: HashMap<AssetId<RefractiveMaterial>, Binding> = HashMap::default();
     for (entity, mut handle, use_probe, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
-        let probe = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
-        let probe = probe.and_then(|p| {
+        let probe_entity = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
+        let mirror = material.optics().reflectance >= 1.0;
+        let neighbour = probe_entity
+            .filter(|_| material.trace_neighbour)
+            .and_then(|p| nearest_neighbour(&table, p, mirror))
+            .and_then(|(q, shape)| {
+                let (cube, sky) = probes.get(q).ok()?;
+                Some(((*table.slots.get(&q)?, shape), cube.image.clone(), sky.skybox.clone()))
+            });
+        let probe = probe_entity.and_then(|p| {
             probes
                 .get(p)
                 .ok()
@@ -266,7 +359,7 @@ pub(super) fn bind_materials(
             // Until its exit map is built, the object refracts at one interface.
             exit = ExitSurface::None;
         }
-        let binding = Binding { probe, exit, exit_map };
+        let binding = Binding { probe, exit, exit_map, neighbour };
         match bound.get(&handle.id()) {
             None => {
                 bound.insert(handle.id(), binding.clone());

@@ -9,13 +9,15 @@
 #import bevy_prism::optics
 #import bevy_prism::lookup
 #import bevy_prism::exit
+#import bevy_prism::neighbour
 
 // The material's discrete settings are shader definitions (`RefractiveMaterialKey`), so no
 // branch or loop bound depends on the uniform buffer: PRISM_SAMPLES, PRISM_FRESNEL,
 // PRISM_MAX_SAMPLES, PRISM_EXIT (0 none, 1 sphere, 2 box, 3 mesh; PRISM_HAS_EXIT above 0)
 // with PRISM_BOUNCES, the search
 // steps PRISM_LINEAR_STEPS and PRISM_SECANT_STEPS, and the flags PRISM_MIRROR,
-// PRISM_ENVIRONMENT, PRISM_ABSORPTION, PRISM_SEARCH (the environment is searched).
+// PRISM_ENVIRONMENT, PRISM_ABSORPTION, PRISM_SEARCH (the environment is searched), and
+// PRISM_HAS_NEIGHBOUR with PRISM_NEIGHBOUR (1 sphere, 2 box: the neighbour traced through).
 
 struct RefractiveMaterial {
     base_color: vec4<f32>,
@@ -30,6 +32,8 @@ struct RefractiveMaterial {
     exit_a: vec4<f32>,
     // Box half extents.
     exit_b: vec4<f32>,
+    // Row of the probe table of the neighbour traced through.
+    neighbour_slot: u32,
     // Per wavelength sample: xyz = RGB weight, w = index of refraction.
     samples: array<vec4<f32>, #{PRISM_MAX_SAMPLES}>,
 }
@@ -42,6 +46,9 @@ struct RefractiveMaterial {
 @group(#{MATERIAL_BIND_GROUP}) @binding(5) var exit_map: texture_2d_array<f32>;
 // Binding 6 is a placeholder texture that carries the nearest-texel sampler 7.
 @group(#{MATERIAL_BIND_GROUP}) @binding(7) var nearest_sampler: sampler;
+// The neighbour's probe cubemap and sky.
+@group(#{MATERIAL_BIND_GROUP}) @binding(8) var neighbour_environment: texture_cube<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(9) var neighbour_sky: texture_cube<f32>;
 
 // optics::lookup::SEARCH_MIN_THROUGHPUT
 const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
@@ -77,6 +84,32 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
     let o = origin - probe.centre.xyz;
     let searched = throughput >= SEARCH_MIN_THROUGHPUT;
     let found = lookup::march(environment, nearest_sampler, o, dir, searched);
+#ifdef PRISM_HAS_NEIGHBOUR
+    // optics::neighbour::through_neighbour: the neighbour shades the rays that meet it before
+    // anything the search found (its own image in this cubemap included).
+    let other = probes[material.neighbour_slot];
+    let meeting = neighbour::meet(other, origin, dir);
+    let meets = searched && meeting.ok && (found.escaped || found.t >= neighbour::OCCLUDER_MARGIN * meeting.t);
+    // A loop of one turn for the lanes that meet it, none for the others: a SIMD group
+    // where no ray meets the neighbour skips its shading (software rasterisers run both
+    // sides of an `if`, but leave a loop when all its lanes have). The bound is read from the
+    // table (1): a bound the compiler can see is at most 1 gets the loop turned into an `if`;
+    // and the arguments change in the loop, or the compiler hoists the shading out of it.
+    var traced = vec3(0.0);
+    let turns = select(0u, u32(other.object_optics.w), meets);
+    var start_at = meeting.p;
+    var along = dir;
+    var normal = meeting.normal;
+    for (var k = 0u; k < turns; k++) {
+        traced = neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, start_at, along, normal, throughput, f, meets);
+        start_at = vec3(0.0);
+        along = vec3(0.0);
+        normal = vec3(0.0);
+    }
+    if meets {
+        return traced;
+    }
+#endif
     if searched && found.escaped {
         return lookup::background(probe, sky, environment_sampler, dir, f);
     }

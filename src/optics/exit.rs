@@ -108,6 +108,13 @@ pub trait Interior {
     /// outward unit normal there; `None` if it never leaves (origin outside, degenerate shape).
     fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)>;
 
+    /// Distance along `dir` (unit) from `origin` (outside) to where the ray enters, and the
+    /// outward unit normal there; `None` if it misses, starts inside, or the shape has no
+    /// closed-form entry (what [`super::neighbour`] traces through).
+    fn entry(&self, _origin: Vec3, _dir: Vec3) -> Option<(f32, Vec3)> {
+        None
+    }
+
     /// Whether an exit is computed in closed form (spheres, boxes: no search). Then the light
     /// still inside after the last bounce leaves through one more exit; otherwise along its
     /// inner ray (see [`InnerPath::radiance`]).
@@ -125,17 +132,29 @@ pub struct SphereInterior {
     pub radius: f32,
 }
 
-impl Interior for SphereInterior {
-    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+impl SphereInterior {
+    /// The line's two crossings `−b ∓ √disc` as `(oc, b, √disc)`, with `oc` the origin
+    /// relative to the centre; `None` if it misses or the sphere is degenerate.
+    fn crossings(&self, origin: Vec3, dir: Vec3) -> Option<(Vec3, f32, f32)> {
         let oc = origin - self.centre;
         let b = oc.dot(dir);
         let disc = b * b - oc.length_squared() + self.radius * self.radius;
-        if disc < 0.0 || self.radius <= 0.0 {
-            return None;
-        }
-        let t = (-b + disc.sqrt()).max(0.0);
+        (disc >= 0.0 && self.radius > 0.0).then(|| (oc, b, disc.sqrt()))
+    }
+}
+
+impl Interior for SphereInterior {
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let (oc, b, root) = self.crossings(origin, dir)?;
+        let t = (-b + root).max(0.0);
         let normal = (oc + t * dir) / self.radius;
         Some((t, normal.normalize_or(dir)))
+    }
+
+    fn entry(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let (oc, b, root) = self.crossings(origin, dir)?;
+        let t = -b - root;
+        (t > 0.0).then(|| (t, ((oc + t * dir) / self.radius).normalize_or(-dir)))
     }
 }
 
@@ -170,6 +189,31 @@ impl Interior for BoxInterior {
         }
         (best.0.is_finite() && self.half.min_element() > 0.0)
             .then(|| (best.0.max(0.0), self.rotation * best.1))
+    }
+
+    fn entry(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let inv = self.rotation.inverse();
+        let (o, d) = (inv * (origin - self.centre), inv * dir);
+        // The farthest of the three near slab planes, if before the nearest far one.
+        let (mut near, mut far) = ((f32::NEG_INFINITY, Vec3::ZERO), f32::INFINITY);
+        for axis in 0..3 {
+            if d[axis].abs() < 1e-12 {
+                if o[axis].abs() > self.half[axis] {
+                    return None;
+                }
+                continue;
+            }
+            let t_near = (-self.half[axis] * d[axis].signum() - o[axis]) / d[axis];
+            let t_far = (self.half[axis] * d[axis].signum() - o[axis]) / d[axis];
+            if t_near > near.0 {
+                let mut n = Vec3::ZERO;
+                n[axis] = -d[axis].signum();
+                near = (t_near, n);
+            }
+            far = far.min(t_far);
+        }
+        (near.0 > 0.0 && near.0 <= far && self.half.min_element() > 0.0)
+            .then(|| (near.0, self.rotation * near.1))
     }
 }
 

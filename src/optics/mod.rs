@@ -21,6 +21,7 @@
 pub mod exit;
 pub mod exit_map;
 pub mod lookup;
+pub mod neighbour;
 
 use bevy::math::{Vec3, Vec4};
 

@@ -269,6 +269,21 @@ impl Backdrop {
     }
 }
 
+/// A checker wall of `n × n` tiles of side `tile` on the plane `z = −distance`.
+pub fn checker_wall(distance: f32, tile: f32, n: i32) -> Backdrop {
+    let mut rects = Vec::new();
+    let start = -(n as f32) * tile / 2.0;
+    for i in 0..n {
+        for k in 0..n {
+            let min = Vec2::new(start + i as f32 * tile, start + k as f32 * tile);
+            let colour =
+                if (i + k) % 2 == 0 { Vec3::new(0.9, 0.85, 0.75) } else { Vec3::new(0.1, 0.2, 0.45) };
+            rects.push((min, min + Vec2::splat(tile), colour));
+        }
+    }
+    Backdrop { distance, rects, sky: SKY }
+}
+
 /// `material` looking up its cubemap from the centre. The refraction tests use it: a sphere
 /// of glass is a lens that magnifies the cubemap's texel blur where rays converge (a search
 /// finds the true ray's hit, through that blur), and what they test is the optics.
@@ -413,11 +428,25 @@ pub fn assert_matches_effect(
     min_sensitive: usize,
 ) {
     assert_matches(image, &predict, tol, percent);
+    let (n, wrong) = effect_counts(image, &predict, &without, tol);
+    assert!(n >= min_sensitive, "only {n} pixels show the effect");
+    assert!(wrong * 10 <= n, "{wrong} of the {n} pixels that show the effect are wrong");
+}
+
+/// On the pixels where `without` lies outside the 1-pixel envelope of `predict` by more than
+/// `tol` (the pixels that show the effect): how many there are, and how many of them the
+/// image gets wrong (outside that envelope too).
+pub fn effect_counts(
+    image: &LinearImage,
+    predict: &impl Fn(u32, u32) -> Option<Vec3>,
+    without: &impl Fn(u32, u32) -> Option<Vec3>,
+    tol: f32,
+) -> (usize, usize) {
     let k = ROBUST_RADIUS as u32;
     let (mut n, mut wrong) = (0, 0);
     for y in k..image.height - k {
         for x in k..image.width - k {
-            let (Some((lo, hi)), Some(alt)) = (envelope_within(&predict, x, y, 1), without(x, y)) else {
+            let (Some((lo, hi)), Some(alt)) = (envelope_within(predict, x, y, 1), without(x, y)) else {
                 continue;
             };
             if alt.cmplt(lo - tol).any() || alt.cmpgt(hi + tol).any() {
@@ -427,6 +456,5 @@ pub fn assert_matches_effect(
             }
         }
     }
-    assert!(n >= min_sensitive, "only {n} pixels show the effect");
-    assert!(wrong * 10 <= n, "{wrong} of the {n} pixels that show the effect are wrong");
+    (n, wrong)
 }

@@ -218,6 +218,11 @@ fn regression_turned_suzanne() {
     assert_within_recorded_flip("turned_suzanne");
 }
 
+#[test]
+fn regression_glass_in_mirror() {
+    assert_within_recorded_flip("glass_in_mirror");
+}
+
 /// Reflections of reflections build up one generation per frame: in the seed scene (mirrors
 /// and glass seeing each other) one captured frame leaves the other objects black in each
 /// reflection, four come closer to the path tracer. (Between the facing mirrors the lookup from

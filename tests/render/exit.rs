@@ -11,21 +11,6 @@ use bevy_prism::prelude::*;
 
 use crate::common::*;
 
-/// A checker wall of `n × n` tiles of side `tile` on the plane `z = −distance`.
-fn checker_wall(distance: f32, tile: f32, n: i32) -> Backdrop {
-    let mut rects = Vec::new();
-    let start = -(n as f32) * tile / 2.0;
-    for i in 0..n {
-        for k in 0..n {
-            let min = Vec2::new(start + i as f32 * tile, start + k as f32 * tile);
-            let colour =
-                if (i + k) % 2 == 0 { Vec3::new(0.9, 0.85, 0.75) } else { Vec3::new(0.1, 0.2, 0.45) };
-            rects.push((min, min + Vec2::splat(tile), colour));
-        }
-    }
-    Backdrop { distance, rects, sky: SKY }
-}
-
 fn glass(ior: f32, exit: ExitSurface) -> RefractiveMaterial {
     RefractiveMaterial { ior, abbe: f32::INFINITY, exit, ..RefractiveMaterial::glass() }
 }

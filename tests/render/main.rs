@@ -12,6 +12,7 @@ mod exit;
 mod light;
 mod lookup;
 mod memory;
+mod neighbour;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;
