@@ -101,11 +101,6 @@ fn meet(row: lookup::Probe, origin: vec3<f32>, dir: vec3<f32>) -> Meeting {
     return Meeting(length(p - origin), p, normal_to_world(row, e.normal), e.ok);
 }
 
-// `c` with its non-finite channels as black.
-fn finite(c: vec3<f32>) -> vec3<f32> {
-    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
-}
-
 // The neighbour probe's lookup along the ray from world point `origin` (by_throughput: a
 // search from rays of at least SEARCH_MIN_THROUGHPUT, the texel by direction for the others;
 // no lane that is not `needed` reads anything in the search).
@@ -114,10 +109,10 @@ fn look(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: 
     let searched = needed && throughput >= SEARCH_MIN_THROUGHPUT;
     let found = lookup::march(cube, ns, o, dir, searched);
     if searched && found.escaped {
-        return finite(lookup::background(row, sky, s, dir, f));
+        return optics::finite(lookup::background(row, sky, s, dir, f));
     }
     let at = select(dir, o + found.t * dir, searched);
-    return finite(lookup::fetch(cube, s, at, dir).rgb);
+    return optics::finite(lookup::fetch(cube, s, at, dir).rgb);
 }
 
 // exit::InnerPath::radiance with no bounce after the first exit, the eye outside: the light
@@ -156,7 +151,7 @@ fn through(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, 
         let t2 = refract(inner, -outward2, ior);
         last = select(reflect(inner, -outward2), t2, dot(t2, t2) > 0.0);
     }
-    return out + w * finite(lookup::fetch(cube, s, last, last).rgb);
+    return out + w * optics::finite(lookup::fetch(cube, s, last, last).rgb);
 }
 
 // optics::neighbour::Neighbour::shade: what the neighbour sends back along unit `dir` for a

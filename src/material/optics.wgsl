@@ -11,6 +11,12 @@ fn lookup_direction(world_dir: vec3<f32>) -> vec3<f32> {
     return vec3(world_dir.xy, -world_dir.z);
 }
 
+// `c` with its non-finite channels as black (ordered comparisons: false for NaN): a NaN or
+// infinity that got into a cubemap never spreads from probe to probe.
+fn finite(c: vec3<f32>) -> vec3<f32> {
+    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
+}
+
 // optics::fresnel_exact
 fn fresnel_exact(cos_i: f32, n_i: f32, n_t: f32) -> f32 {
     if n_i == n_t {

@@ -48,8 +48,7 @@ pub struct ProbeRow {
     pub object_a: Vec4,
     /// Box: `xyz` half extents.
     pub object_b: Vec4,
-    /// `x`: index of refraction `n_d`; `y`: reflectance; `z`: base colour blend; `w`: 1 (the
-    /// shader's turn count for the rays that meet it: a loop bound it cannot see through).
+    /// `x`: index of refraction `n_d`; `y`: reflectance; `z`: base colour blend.
     pub object_optics: Vec4,
     /// Linear tint.
     pub object_tint: Vec4,
@@ -84,7 +83,7 @@ impl ProbeRow {
         self.world_from_object = Mat4::from(world_from_object);
         self.object_a = a;
         self.object_b = b;
-        self.object_optics = Vec4::new(material.sanitized().0.ior, o.reflectance, o.base_color_mix, 1.0);
+        self.object_optics = Vec4::new(material.sanitized().0.ior, o.reflectance, o.base_color_mix, 0.0);
         self.object_tint = o.tint.extend(1.0);
         self.object_base = o.base_color.extend(1.0);
         self.object_absorption = o.absorption.extend(0.0);

@@ -63,13 +63,9 @@ fn carried(w: vec3<f32>) -> f32 {
 // a cubemap) read as black: one bad texel then never spreads from probe to probe, and is gone
 // when its face next renders. (The CPU twin's environments are finite by construction.)
 fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
-    return finite(radiance_unchecked(origin, dir, throughput, f));
+    return optics::finite(radiance_unchecked(origin, dir, throughput, f));
 }
 
-// `c` with its non-finite channels as black (ordered comparisons: false for NaN).
-fn finite(c: vec3<f32>) -> vec3<f32> {
-    return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
-}
 
 // The radiance arriving along the ray from world point `origin` in unit direction `dir`
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
@@ -90,24 +86,10 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
     let other = probes[material.neighbour_slot];
     let meeting = neighbour::meet(other, origin, dir);
     let meets = searched && meeting.ok && (found.escaped || found.t >= neighbour::OCCLUDER_MARGIN * meeting.t);
-    // A loop of one turn for the lanes that meet it, none for the others: a SIMD group
-    // where no ray meets the neighbour skips its shading (software rasterisers run both
-    // sides of an `if`, but leave a loop when all its lanes have). The bound is read from the
-    // table (1): a bound the compiler can see is at most 1 gets the loop turned into an `if`;
-    // and the arguments change in the loop, or the compiler hoists the shading out of it.
-    var traced = vec3(0.0);
-    let turns = select(0u, u32(other.object_optics.w), meets);
-    var start_at = meeting.p;
-    var along = dir;
-    var normal = meeting.normal;
-    for (var k = 0u; k < turns; k++) {
-        traced = neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, start_at, along, normal, throughput, f, meets);
-        start_at = vec3(0.0);
-        along = vec3(0.0);
-        normal = vec3(0.0);
-    }
+    // llvmpipe runs this for every pixel of a SIMD group, whatever its rays do (a one-turn
+    // loop around it did not make groups skip it there; README, sixth run).
     if meets {
-        return traced;
+        return neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, meeting.p, dir, meeting.normal, throughput, f, meets);
     }
 #endif
     if searched && found.escaped {
@@ -211,7 +193,7 @@ fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, space:
 fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
 #if PRISM_EXIT == 1
 #if PRISM_FRESNEL == 0
-    return finite(by_direction(dir));
+    return optics::finite(by_direction(dir));
 #else
     return radiance(origin, dir, throughput, f);
 #endif
@@ -245,10 +227,10 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
     // From an eye inside a path can be trapped for good.
     if x.ok && entered {
 #if PRISM_EXIT == 3
-        out += x.inner_weight * finite(by_direction(x.inner_d));
+        out += x.inner_weight * optics::finite(by_direction(x.inner_d));
 #else
         let last = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, space);
-        out += last.weight * finite(by_direction(select(last.inner_d, last.ray_d, last.share > 0.0)));
+        out += last.weight * optics::finite(by_direction(select(last.inner_d, last.ray_d, last.share > 0.0)));
 #endif
     }
     return out;
