@@ -95,10 +95,13 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
     var k = 1u;
     var t_a = 0.0;
     var f_a = 0.0;
+    var open_a = false;
     var crossings = 0u;
-    // The bracket being refined ((t, f) in front, then behind), its secant step, how many
-    // brackets were refined, and whether the march goes on if this one is a silhouette.
+    // The bracket being refined ((t, f) in front, then behind) and whether its front texel is
+    // background, its secant step, how many brackets were refined, and whether the march goes
+    // on if this one is a silhouette.
     var bracket = vec4(0.0);
+    var open = false;
     var j = 0u;
     var refined = 0u;
     var resume = true;
@@ -112,7 +115,8 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
             let step = f32(k) / f32(#{PRISM_LINEAR_STEPS}u + 1u);
             t = scale * step / (1.0 - step);
         } else if state == REFINE {
-            t = secant_step(bracket.x, bracket.y, bracket.z, bracket.w);
+            // Halving while the front sees the background (optics::lookup::refine).
+            t = select(secant_step(bracket.x, bracket.y, bracket.z, bracket.w), 0.5 * (bracket.x + bracket.z), open);
         } else if state == TAIL {
             t = tail_t;
         }
@@ -125,18 +129,21 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
             // Start in front of the stored surface (the object's own point, excluded from its
             // probe).
             f_a = min(ft, -1e-4);
+            open_a = is_background(d);
             state = MARCH;
             to_tail = true;
         } else if state == MARCH {
             if ft >= 0.0 && f_a < 0.0 && crossings < 2u {
                 crossings += 1u;
                 bracket = vec4(t_a, f_a, t, ft);
+                open = open_a;
                 j = 0u;
                 resume = true;
                 state = REFINE;
             }
             t_a = t;
             f_a = ft;
+            open_a = is_background(d);
             k += 1u;
             to_tail = state == MARCH;
         } else if state == REFINE {
@@ -145,6 +152,7 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
                     bracket = vec4(bracket.xy, t, ft);
                 } else {
                     bracket = vec4(t, ft, bracket.zw);
+                    open = is_background(d);
                 }
                 j += 1u;
             } else {
@@ -174,6 +182,7 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
                 found = Found(is_background(d), t);
             } else if crossings < 2u && refined < 2u {
                 bracket = vec4(t_a, f_a, t, ft);
+                open = open_a;
                 j = 0u;
                 resume = false;
                 state = REFINE;

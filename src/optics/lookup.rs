@@ -6,11 +6,13 @@
 //!   from the probe centre to the surface it sees (a *distance map*). The ray `p(t) = o + t·R`
 //!   from the shaded point `o` (relative to the probe centre) is marched until it passes
 //!   behind the stored surface, `f(t) = |p(t)| − d(p̂(t)) ≥ 0`, and the crossing is refined
-//!   with secant (regula falsi) steps; the texel in direction `p̂(t)` is the hit. This is the
-//!   search of Szirmay-Kalos et al., "Approximate Ray-Tracing on the GPU with Distance
-//!   Impostors" (CGF 24(3), 2005) and Umenhoffer, Patow & Szirmay-Kalos, "Robust Multiple
-//!   Specular Reflections and Refractions" (GPU Gems 3, ch. 17, 2007), without their
-//!   fixed-point iteration, which converges to the far root on common scenes.
+//!   with secant (regula falsi) steps (bisection while the bracket's near end sees only the
+//!   background, whose stand-in distance would pin the secant to the far end); the texel in
+//!   direction `p̂(t)` is the hit. This is the search of Szirmay-Kalos et al., "Approximate
+//!   Ray-Tracing on the GPU with Distance Impostors" (CGF 24(3), 2005) and Umenhoffer, Patow
+//!   & Szirmay-Kalos, "Robust Multiple Specular Reflections and Refractions" (GPU Gems 3,
+//!   ch. 17, 2007), without their fixed-point iteration, which converges to the far root on
+//!   common scenes.
 //!
 //! The linear steps are uniform in `s ∈ (0, 1)` with `t = L·s/(1 − s)`, `L = |o|`: the
 //! direction `p̂(t)` sweeps from `ô` towards `R` in steps that are roughly uniform in angle,
@@ -203,7 +205,8 @@ pub const HIT_TOLERANCE: f32 = 0.03;
 /// its first two crossings as it reaches it and stops at the first that holds a surface; past
 /// the last step, the bracket up to the surface the centre sees is refined if fewer than two
 /// were. So a silhouette costs one refinement more, never one per step, and a near hit stops
-/// the march early.
+/// the march early. While the bracket's near end sees the background, a refinement step
+/// halves the bracket instead of taking the secant (see [`refine`]).
 pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, secant: u32) -> Option<Vec4> {
     let o = origin;
     let f = |t: f32| {
@@ -213,20 +216,21 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
     };
     let scale = o.length().max(1e-3);
     // Start in front of the stored surface (the object's own point, excluded from its probe).
-    let (mut t_a, mut f_a) = (0.0, f(0.0).0.min(-1e-4));
+    let (f_0, d_0) = f(0.0);
+    let (mut t_a, mut f_a, mut open_a) = (0.0, f_0.min(-1e-4), is_background(d_0));
     let hit_colour = |t: Option<f32>| t.map(|t| fetch(cube, o + t * dir, dir));
     let mut crossings = 0;
     for k in 1..=linear {
         let s = k as f32 / (linear + 1) as f32;
         let t = scale * s / (1.0 - s);
-        let (fk, _) = f(t);
+        let (fk, dk) = f(t);
         if fk >= 0.0 && f_a < 0.0 && crossings < 2 {
             crossings += 1;
-            if let Some(hit) = refine(&f, (t_a, f_a), (t, fk), secant) {
+            if let Some(hit) = refine(&f, (t_a, f_a, open_a), (t, fk), secant) {
                 return hit_colour(hit);
             }
         }
-        (t_a, f_a) = (t, fk);
+        (t_a, f_a, open_a) = (t, fk, is_background(dk));
     }
     // Beyond the last step the surface the centre sees along `dir` bounds the ray (nothing if
     // the last step is still behind an occluder, or only background lies that way).
@@ -240,32 +244,41 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
             if ft < 0.0 {
                 return hit_colour((!is_background(d)).then_some(t));
             } else if crossings < 2 {
-                return hit_colour(refine(&f, (t_a, f_a), (t, ft), secant).flatten());
+                return hit_colour(refine(&f, (t_a, f_a, open_a), (t, ft), secant).flatten());
             }
         }
     }
     None
 }
 
-/// Regula falsi on the bracket `a` (in front, `f < 0`) to `b` (behind, `f ≥ 0`): `Some(t)` of
-/// the hit where the crossing is a surface (`Some(None)`: a background texel, the ray
-/// escapes), `None` where it is a silhouette.
+/// Regula falsi on the bracket `a` (in front, `f < 0`; `open`: its texel is background) to `b`
+/// (behind, `f ≥ 0`): `Some(t)` of the hit where the crossing is a surface (`Some(None)`: a
+/// background texel, the ray escapes), `None` where it is a silhouette.
+///
+/// Where the near end sees the background, `f` there is the background's huge stand-in
+/// distance, and the secant would land at the far end and stay there (a ray that sweeps from
+/// the sky onto an object's edge, as grazing rays off a mirror's rim do, was refined to no
+/// hit and escaped): such a step halves the bracket instead, until its near end is on a
+/// surface.
 fn refine(
     f: &impl Fn(f32) -> (f32, f32),
-    (mut t_a, mut f_a): (f32, f32),
+    (mut t_a, mut f_a, mut open_a): (f32, f32, bool),
     (mut t_b, mut f_b): (f32, f32),
     secant: u32,
 ) -> Option<Option<f32>> {
+    let step = |t_a: f32, f_a: f32, open_a: bool, t_b: f32, f_b: f32| {
+        if open_a { 0.5 * (t_a + t_b) } else { secant_step(t_a, f_a, t_b, f_b) }
+    };
     for _ in 0..secant {
-        let t = secant_step(t_a, f_a, t_b, f_b);
-        let (ft, _) = f(t);
+        let t = step(t_a, f_a, open_a, t_b, f_b);
+        let (ft, d) = f(t);
         if ft >= 0.0 {
             (t_b, f_b) = (t, ft);
         } else {
-            (t_a, f_a) = (t, ft);
+            (t_a, f_a, open_a) = (t, ft, is_background(d));
         }
     }
-    let t = secant_step(t_a, f_a, t_b, f_b);
+    let t = step(t_a, f_a, open_a, t_b, f_b);
     let (ft, d) = f(t);
     if ft.abs() > HIT_TOLERANCE * d.abs().min(1e4) {
         return None;
@@ -400,6 +413,83 @@ mod tests {
         assert_eq!(near_reads, 7);
         assert_eq!(sky, None);
         assert_eq!(sky_reads, 10);
+    }
+
+    /// An axis-aligned box of half size `half` at `centre`, red, in front of an open sky.
+    struct Floating {
+        centre: Vec3,
+        half: Vec3,
+    }
+
+    impl Floating {
+        /// The ray's entry into the box, with its face's outward normal.
+        fn entry(&self, o: Vec3, d: Vec3) -> Option<(f32, Vec3)> {
+            let lo = o - self.centre;
+            let t1 = (-self.half - lo) / d;
+            let t2 = (self.half - lo) / d;
+            let near = t1.min(t2);
+            let far = t1.max(t2).min_element();
+            let t = near.max_element();
+            (t > 0.0 && t <= far).then(|| {
+                let axis = if t == near.x {
+                    0
+                } else if t == near.y {
+                    1
+                } else {
+                    2
+                };
+                let mut n = Vec3::ZERO;
+                n[axis] = -d[axis].signum();
+                (t, n)
+            })
+        }
+    }
+
+    impl CubeTexture for Floating {
+        fn sample(&self, dir: Vec3) -> Vec4 {
+            match self.entry(Vec3::ZERO, dir.normalize()) {
+                Some((t, _)) => Vec4::new(1.0, 0.0, 0.0, t),
+                None => Vec4::new(0.0, 0.0, 1.0, cubemap::BACKGROUND_DISTANCE),
+            }
+        }
+    }
+
+    /// Rays that sweep from the sky onto an object, as rays grazing a mirror's rim do, find it
+    /// where they meet it: their first bracket's near end sees the background, where the
+    /// secant step would stay at the far end and the bracket pass for a silhouette (with the
+    /// secant there, 53 of these 182 rays escaped to the sky).
+    #[test]
+    fn rays_from_the_sky_onto_an_edge_find_it() {
+        let object = Floating { centre: Vec3::new(-1.0, 0.0, -1.0), half: Vec3::splat(0.3) };
+        let (mut checked, mut missed, mut worst) = (0, 0, 0.0f32);
+        for i in 0..400 {
+            let a = i as f32 * 0.37;
+            // A point on a sphere of radius 0.5 about the centre, and a ray from it across
+            // the box's edges.
+            let o = 0.5 * Vec3::new(a.cos() * (a * 0.3).sin(), (a * 0.3).cos(), a.sin() * (a * 0.3).sin());
+            let aim = object.centre + 0.4 * Vec3::new((a * 1.7).sin(), (a * 2.3).cos(), (a * 1.1).sin());
+            let d = (aim - o).normalize();
+            let Some((t, n)) = object.entry(o, d) else { continue };
+            // Only where the centre sees the face the ray meets (the search's premise), and the
+            // ray is still behind what the centre sees at the march's next step (a ray that
+            // clips a corner between two steps is missed by any march).
+            let behind = |s: f32| {
+                let p = o + s * d;
+                p.length() >= object.sample(p).w
+            };
+            let next = (1..=8).map(|k| 0.5 * k as f32 / (9 - k) as f32).find(|&s| s > t);
+            if n.dot(o + t * d) >= 0.0 || !next.is_some_and(behind) {
+                continue;
+            }
+            checked += 1;
+            match search(&object, o, d, 8, 8) {
+                Some(hit) => worst = worst.max((hit.w - (o + t * d).length()).abs()),
+                None => missed += 1,
+            }
+        }
+        assert!(checked > 50, "{checked} rays meet the box");
+        assert_eq!(missed, 0, "{missed} of {checked} rays escaped");
+        assert!(worst < 0.03, "hit distance off by {worst}");
     }
 
     #[test]

@@ -291,6 +291,43 @@ fn flat_mirror_face_reflects_like_a_planar_mirror() {
     assert!(off < 0.03, "{:.1} % of {n} reflected-floor pixels off", off * 100.0);
 }
 
+/// A flat mirror shows a box in front of it wherever exact ray tracing says its reflected rays
+/// meet the box. Towards the box's edges those rays pass over the sky, as the probe centre sees
+/// it, until a march step lands behind the box: their bracket starts on a background texel,
+/// where a secant step stays at the bracket's far end, and before such brackets were halved
+/// those rays escaped to the sky (44 of the 539 pixels compared were off, 8.2 %; now none).
+#[test]
+fn rays_that_sweep_from_the_sky_onto_a_box_find_it() {
+    let half = Vec3::new(0.8, 0.6, 0.02);
+    let (box_centre, box_half) = (Vec3::new(-0.9, 0.0, 1.0), Vec3::new(0.3, 0.45, 0.3));
+    let colour = Vec3::new(0.9, 0.5, 0.1);
+    let mut r = renderer();
+    spawn_box_sized(&mut r, box_centre, box_half * 2.0, colour);
+    spawn_mirror(&mut r, Cuboid::from_size(half * 2.0), CubeLookup::mirror(), 128, Transform::IDENTITY);
+    let camera = spawn_camera(&mut r, Vec3::new(0.3, 0.2, 2.4), Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(2);
+    let image = r.read_main_view().unwrap();
+    let eye = camera.translation;
+    let predict = |x: u32, y: u32| {
+        let dir = pixel_ray(&camera, x, y, VIEW);
+        // The mirror's front face, seen past the box.
+        let t = hit_oriented_box(eye, dir, Vec3::ZERO, Quat::IDENTITY, half)?;
+        let p = eye + dir * t;
+        if (p.z - half.z).abs() > 1e-3
+            || hit_oriented_box(eye, dir, box_centre, Quat::IDENTITY, box_half).is_some_and(|b| b < t)
+        {
+            return None;
+        }
+        let reflected = bevy_prism::optics::reflect(dir, Vec3::Z);
+        hit_oriented_box(p, reflected, box_centre, Quat::IDENTITY, box_half).map(|_| colour)
+    };
+    let (off, n) = mismatch(&image, predict);
+    eprintln!("{:.1} % of {n} pixels of the box's image off", off * 100.0);
+    assert!(n > 300, "only {n} pixels of the box's image compared");
+    assert!(off < 0.03, "{:.1} % of {n} pixels of the box's image off", off * 100.0);
+}
+
 /// Renders the main view from `camera` under the cube `sky` (brightness 1000, exposed so that
 /// a pixel showing the sky has the sky texel's value), after the probes' first captures.
 fn render_under_sky(
