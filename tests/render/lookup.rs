@@ -295,7 +295,8 @@ fn flat_mirror_face_reflects_like_a_planar_mirror() {
 /// meet the box. Towards the box's edges those rays pass over the sky, as the probe centre sees
 /// it, until a march step lands behind the box: their bracket starts on a background texel,
 /// where a secant step stays at the bracket's far end, and before such brackets were halved
-/// those rays escaped to the sky (44 of the 539 pixels compared were off, 8.2 %; now none).
+/// those rays escaped to the sky (44 of the 539 pixels compared were off, 8.2 %; now none). The
+/// rest of the mirror shows the sky.
 #[test]
 fn rays_that_sweep_from_the_sky_onto_a_box_find_it() {
     let half = Vec3::new(0.8, 0.6, 0.02);
@@ -309,7 +310,8 @@ fn rays_that_sweep_from_the_sky_onto_a_box_find_it() {
     r.step(2);
     let image = r.read_main_view().unwrap();
     let eye = camera.translation;
-    let predict = |x: u32, y: u32| {
+    // What the mirror's front face shows: the box or the sky.
+    let reflection = |x: u32, y: u32| {
         let dir = pixel_ray(&camera, x, y, VIEW);
         // The mirror's front face, seen past the box.
         let t = hit_oriented_box(eye, dir, Vec3::ZERO, Quat::IDENTITY, half)?;
@@ -320,12 +322,19 @@ fn rays_that_sweep_from_the_sky_onto_a_box_find_it() {
             return None;
         }
         let reflected = bevy_prism::optics::reflect(dir, Vec3::Z);
-        hit_oriented_box(p, reflected, box_centre, Quat::IDENTITY, box_half).map(|_| colour)
+        Some(if hit_oriented_box(p, reflected, box_centre, Quat::IDENTITY, box_half).is_some() {
+            colour
+        } else {
+            SKY
+        })
     };
-    let (off, n) = mismatch(&image, predict);
+    let (off, n) = mismatch(&image, |x, y| reflection(x, y).filter(|c| *c == colour));
     eprintln!("{:.1} % of {n} pixels of the box's image off", off * 100.0);
     assert!(n > 300, "only {n} pixels of the box's image compared");
     assert!(off < 0.03, "{:.1} % of {n} pixels of the box's image off", off * 100.0);
+    // Nor is the box shown where the reflected rays miss it.
+    let (off, n) = mismatch(&image, reflection);
+    assert!(off < 0.03, "{:.1} % of {n} mirror pixels off", off * 100.0);
 }
 
 /// Renders the main view from `camera` under the cube `sky` (brightness 1000, exposed so that
