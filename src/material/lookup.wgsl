@@ -2,8 +2,8 @@
 // the probe centre) and the background of rays that escape. CPU twin: src/optics/lookup.rs
 // (`search`, step for step); keep them in step.
 //
-// Shader definitions: PRISM_SEARCH (with PRISM_LINEAR_STEPS, PRISM_SECANT_STEPS) makes
-// `search` available.
+// Shader definitions: PRISM_LINEAR_STEPS and PRISM_SECANT_STEPS (set with PRISM_SEARCH, and
+// for a mesh exit) make `march` and `radiance_found` available.
 
 #define_import_path bevy_prism::lookup
 
@@ -29,6 +29,10 @@ struct Probe {
     object_absorption: vec4<f32>,
 }
 
+// optics::lookup::SEARCH_MIN_THROUGHPUT: rays carrying less of the pixel's light read by
+// direction.
+const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
+
 // cubemap::is_background: half of the largest finite half float.
 fn is_background(distance: f32) -> bool {
     return !(distance < 32752.0);
@@ -45,14 +49,6 @@ fn fetch(cube: texture_cube<f32>, s: sampler, p: vec3<f32>, dir: vec3<f32>) -> v
 fn secant_step(t_a: f32, f_a: f32, t_b: f32, f_b: f32) -> f32 {
     let df = f_b - f_a;
     return select(t_b, t_a - f_a * (t_b - t_a) / df, df > 0.0);
-}
-
-struct Hit {
-    // rgb radiance, a distance of the texel hit.
-    texel: vec4<f32>,
-    escaped: bool,
-    // The ray parameter of the hit.
-    t: f32,
 }
 
 #ifdef PRISM_LINEAR_STEPS
@@ -197,14 +193,16 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
     return found;
 }
 
-// `march` with the colour: the texel the ray hits (through the filtering sampler `s`), or
-// escaped.
-fn search(cube: texture_cube<f32>, s: sampler, n: sampler, o: vec3<f32>, dir: vec3<f32>) -> Hit {
-    let found = march(cube, n, o, dir, true);
-    if found.escaped {
-        return Hit(vec4(0.0), true, 0.0);
+// The radiance the `march` from `o` (relative to `probe`'s centre) along unit world `dir`
+// found (optics::lookup::lookup): `probe`'s background where the ray escaped, else the texel
+// it hit through the filtering sampler `s`, or the texel along `dir` itself where it did not
+// search (`searched` false). Both kinds read their colour at one site.
+fn radiance_found(probe: Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, o: vec3<f32>, dir: vec3<f32>, found: Found, searched: bool, f: Footprint) -> vec3<f32> {
+    if searched && found.escaped {
+        return background(probe, sky, s, dir, f);
     }
-    return Hit(fetch(cube, s, o + found.t * dir, dir), false, found.t);
+    let at = select(dir, o + found.t * dir, searched);
+    return fetch(cube, s, at, dir).rgb;
 }
 #endif
 

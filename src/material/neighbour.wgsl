@@ -16,8 +16,6 @@
 #ifdef PRISM_HAS_NEIGHBOUR
 // optics::neighbour::OCCLUDER_MARGIN
 const OCCLUDER_MARGIN: f32 = 0.9;
-// optics::lookup::SEARCH_MIN_THROUGHPUT
-const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
 
 // optics::exit::SphereInterior::entry (local space)
 fn sphere_entry(o: vec3<f32>, d: vec3<f32>, centre: vec3<f32>, radius: f32) -> exit::Exit {
@@ -86,7 +84,7 @@ fn normal_to_world(row: lookup::Probe, n: vec3<f32>) -> vec3<f32> {
     return normalize(transpose(mat3x3(m[0].xyz, m[1].xyz, m[2].xyz)) * n);
 }
 
-// A local-space surface point `o + t d` and its normal `n`, in world space.
+// A local-space point in world space.
 fn to_world(row: lookup::Probe, o: vec3<f32>) -> vec3<f32> {
     return (row.world_from_object * vec4(o, 1.0)).xyz;
 }
@@ -102,28 +100,24 @@ fn meet(row: lookup::Probe, origin: vec3<f32>, dir: vec3<f32>) -> Meeting {
 }
 
 // The neighbour probe's lookup along the ray from world point `origin` (by_throughput: a
-// search from rays of at least SEARCH_MIN_THROUGHPUT, the texel by direction for the others;
-// no lane that is not `needed` reads anything in the search).
-fn look(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint, needed: bool) -> vec3<f32> {
+// search from rays of at least SEARCH_MIN_THROUGHPUT, the texel by direction for the others),
+// as refractive.wgsl's `radiance` reads this material's probe.
+fn look(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
     let o = origin - row.centre.xyz;
-    let searched = needed && throughput >= SEARCH_MIN_THROUGHPUT;
+    let searched = throughput >= lookup::SEARCH_MIN_THROUGHPUT;
     let found = lookup::march(cube, ns, o, dir, searched);
-    if searched && found.escaped {
-        return optics::finite(lookup::background(row, sky, s, dir, f));
-    }
-    let at = select(dir, o + found.t * dir, searched);
-    return optics::finite(lookup::fetch(cube, s, at, dir).rgb);
+    return optics::finite(lookup::radiance_found(row, cube, sky, s, o, dir, found, searched, f));
 }
 
 // exit::InnerPath::radiance with no bounce after the first exit, the eye outside: the light
 // that leaves the neighbour for a ray refracted into it at world point `p` along unit `dir`.
-fn through(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, p: vec3<f32>, dir: vec3<f32>, ior: f32, throughput: f32, f: lookup::Footprint, needed: bool) -> vec3<f32> {
+fn through(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, p: vec3<f32>, dir: vec3<f32>, ior: f32, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
     let o = (row.object_from_world * vec4(p, 1.0)).xyz;
     let d = normalize((row.object_from_world * vec4(dir, 0.0)).xyz);
     let e = exit_local(row, o, d);
     if !e.ok {
         // A degenerate shape: the ray goes on as if it were not there.
-        return look(row, cube, sky, s, ns, p, dir, throughput, f, needed);
+        return look(row, cube, sky, s, ns, p, dir, throughput, f);
     }
     let o2 = o + e.t * d;
     let q = to_world(row, o2);
@@ -136,7 +130,7 @@ fn through(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, 
     if dot(leaving, leaving) > 0.0 {
         fx = optics::fresnel_exact(clamp(dot(dir, outward), 0.0, 1.0), ior, 1.0);
         let carried = throughput * max(w.x, max(w.y, w.z)) * (1.0 - fx);
-        out += w * (1.0 - fx) * look(row, cube, sky, s, ns, q, leaving, carried, f, needed);
+        out += w * (1.0 - fx) * look(row, cube, sky, s, ns, q, leaving, carried, f);
     }
     w *= fx;
     // The rest leaves through one more exit, by direction (refracted there, or reflected
@@ -157,7 +151,7 @@ fn through(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, 
 // optics::neighbour::Neighbour::shade: what the neighbour sends back along unit `dir` for a
 // ray that meets it at world point `p` with outward unit `normal`, carrying `throughput` of
 // the pixel's light (SurfaceOptics::shade_through, one sample at n_d, exact Fresnel).
-fn shade(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, p: vec3<f32>, dir: vec3<f32>, normal: vec3<f32>, throughput: f32, f: lookup::Footprint, needed: bool) -> vec3<f32> {
+fn shade(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s: sampler, ns: sampler, p: vec3<f32>, dir: vec3<f32>, normal: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
     let ior = row.object_optics.x;
     let reflectance = row.object_optics.y;
     let cos_i = clamp(-dot(normal, dir), 0.0, 1.0);
@@ -167,9 +161,9 @@ fn shade(row: lookup::Probe, cube: texture_cube<f32>, sky: texture_cube<f32>, s:
         let fr = reflectance + (1.0 - reflectance) * optics::fresnel_exact(cos_i, 1.0, ior);
         reflect_weight = fr;
         let t = refract(dir, normal, 1.0 / ior);
-        refracted = (1.0 - fr) * through(row, cube, sky, s, ns, p, t, ior, throughput * (1.0 - fr), f, needed);
+        refracted = (1.0 - fr) * through(row, cube, sky, s, ns, p, t, ior, throughput * (1.0 - fr), f);
     }
-    let reflected = look(row, cube, sky, s, ns, p, reflect(dir, normal), throughput * reflect_weight, f, needed);
+    let reflected = look(row, cube, sky, s, ns, p, reflect(dir, normal), throughput * reflect_weight, f);
     let c = row.object_tint.rgb * (reflect_weight * reflected + refracted);
     return mix(c, row.object_base.rgb, row.object_optics.z);
 }

@@ -153,7 +153,8 @@ pub(super) fn update_probe_table(
         if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
             row = row.with_object(transform, material);
             if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.exit_resolved {
-                let glass = material.optics().reflectance < 1.0;
+                // `with_object` just wrote the object's reflectance.
+                let glass = row.object_optics.y < 1.0;
                 table.objects.insert(probe, (shape, transform.translation(), glass));
             }
         }
@@ -322,10 +323,9 @@ pub(super) fn bind_materials(
     for (entity, mut handle, use_probe, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
         let probe_entity = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
-        let mirror = material.optics().reflectance >= 1.0;
         let neighbour = probe_entity
             .filter(|_| material.trace_neighbour)
-            .and_then(|p| nearest_neighbour(&table, p, mirror))
+            .and_then(|p| nearest_neighbour(&table, p, material.optics().reflectance >= 1.0))
             .and_then(|(q, shape)| {
                 let (cube, sky) = probes.get(q).ok()?;
                 Some(((*table.slots.get(&q)?, shape), cube.image.clone(), sky.skybox.clone()))

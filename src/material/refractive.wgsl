@@ -50,8 +50,6 @@ struct RefractiveMaterial {
 @group(#{MATERIAL_BIND_GROUP}) @binding(8) var neighbour_environment: texture_cube<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(9) var neighbour_sky: texture_cube<f32>;
 
-// optics::lookup::SEARCH_MIN_THROUGHPUT
-const SEARCH_MIN_THROUGHPUT: f32 = 0.15;
 
 // The share of the pixel's light a path of RGB weight `w` carries (its strongest channel, as
 // `Vec3::max_element` in the CPU twin).
@@ -66,7 +64,6 @@ fn radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footp
     return optics::finite(radiance_unchecked(origin, dir, throughput, f));
 }
 
-
 // The radiance arriving along the ray from world point `origin` in unit direction `dir`
 // (optics::lookup::lookup, escaped rays taking the probe's background); a ray carrying less
 // than SEARCH_MIN_THROUGHPUT of the pixel's light reads the cubemap by direction
@@ -78,7 +75,7 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 #ifdef PRISM_SEARCH
     let probe = probes[material.probe_slot];
     let o = origin - probe.centre.xyz;
-    let searched = throughput >= SEARCH_MIN_THROUGHPUT;
+    let searched = throughput >= lookup::SEARCH_MIN_THROUGHPUT;
     let found = lookup::march(environment, nearest_sampler, o, dir, searched);
 #ifdef PRISM_HAS_NEIGHBOUR
     // optics::neighbour::through_neighbour: the neighbour shades the rays that meet it before
@@ -86,18 +83,13 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
     let other = probes[material.neighbour_slot];
     let meeting = neighbour::meet(other, origin, dir);
     let meets = searched && meeting.ok && (found.escaped || found.t >= neighbour::OCCLUDER_MARGIN * meeting.t);
-    // llvmpipe runs this for every pixel of a SIMD group, whatever its rays do (a one-turn
-    // loop around it did not make groups skip it there; README, sixth run).
+    // What this costs is the shading of the groups whose rays meet it: a build in which no ray
+    // meets it shades as fast as one without (README, seventh run).
     if meets {
-        return neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, meeting.p, dir, meeting.normal, throughput, f, meets);
+        return neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, meeting.p, dir, meeting.normal, throughput, f);
     }
 #endif
-    if searched && found.escaped {
-        return lookup::background(probe, sky, environment_sampler, dir, f);
-    }
-    // By direction: the texel along `dir` itself.
-    let at = select(dir, o + found.t * dir, searched);
-    return lookup::fetch(environment, environment_sampler, at, dir).rgb;
+    return lookup::radiance_found(probe, environment, sky, environment_sampler, o, dir, found, searched, f);
 #else
     return by_direction(dir);
 #endif

@@ -198,8 +198,8 @@ pub fn lookup(cube: &impl CubeTexture, lookup: CubeLookup, origin: Vec3, dir: Ve
 pub const HIT_TOLERANCE: f32 = 0.03;
 
 /// The search of [`CubeLookup::Search`]: the filtered texel (radiance, distance) the ray hits,
-/// or `None` if it escapes. Mirrors `march` and `search` in `lookup.wgsl` step for step: the
-/// march and the refinement read the nearest texel's exact distance
+/// or `None` if it escapes. Mirrors `march` and `radiance_found` in `lookup.wgsl` step for
+/// step: the march and the refinement read the nearest texel's exact distance
 /// ([`CubeTexture::nearest`]; a filtered distance blends the two sides of a silhouette into a
 /// surface that is not there), the hit's colour is filtered. The linear march refines each of
 /// its first two crossings as it reaches it and stops at the first that holds a surface; past
@@ -294,7 +294,10 @@ fn secant_step(t_a: f32, f_a: f32, t_b: f32, f_b: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
+    use bevy::math::Quat;
+
     use super::*;
+    use crate::optics::exit::{BoxInterior, Interior};
 
     /// A probe at the origin inside an axis-aligned room of half-size `half`, each wall one
     /// colour, distances exact (no texels: the analytic distance map).
@@ -415,39 +418,12 @@ mod tests {
         assert_eq!(sky_reads, 10);
     }
 
-    /// An axis-aligned box of half size `half` at `centre`, red, in front of an open sky.
-    struct Floating {
-        centre: Vec3,
-        half: Vec3,
-    }
-
-    impl Floating {
-        /// The ray's entry into the box, with its face's outward normal.
-        fn entry(&self, o: Vec3, d: Vec3) -> Option<(f32, Vec3)> {
-            let lo = o - self.centre;
-            let t1 = (-self.half - lo) / d;
-            let t2 = (self.half - lo) / d;
-            let near = t1.min(t2);
-            let far = t1.max(t2).min_element();
-            let t = near.max_element();
-            (t > 0.0 && t <= far).then(|| {
-                let axis = if t == near.x {
-                    0
-                } else if t == near.y {
-                    1
-                } else {
-                    2
-                };
-                let mut n = Vec3::ZERO;
-                n[axis] = -d[axis].signum();
-                (t, n)
-            })
-        }
-    }
+    /// A box (red) in front of an open sky (blue).
+    struct Floating(BoxInterior);
 
     impl CubeTexture for Floating {
         fn sample(&self, dir: Vec3) -> Vec4 {
-            match self.entry(Vec3::ZERO, dir.normalize()) {
+            match self.0.entry(Vec3::ZERO, dir.normalize()) {
                 Some((t, _)) => Vec4::new(1.0, 0.0, 0.0, t),
                 None => Vec4::new(0.0, 0.0, 1.0, cubemap::BACKGROUND_DISTANCE),
             }
@@ -460,16 +436,20 @@ mod tests {
     /// secant there, 53 of these 182 rays escaped to the sky).
     #[test]
     fn rays_from_the_sky_onto_an_edge_find_it() {
-        let object = Floating { centre: Vec3::new(-1.0, 0.0, -1.0), half: Vec3::splat(0.3) };
+        let object = Floating(BoxInterior {
+            centre: Vec3::new(-1.0, 0.0, -1.0),
+            rotation: Quat::IDENTITY,
+            half: Vec3::splat(0.3),
+        });
         let (mut checked, mut missed, mut worst) = (0, 0, 0.0f32);
         for i in 0..400 {
             let a = i as f32 * 0.37;
             // A point on a sphere of radius 0.5 about the centre, and a ray from it across
             // the box's edges.
             let o = 0.5 * Vec3::new(a.cos() * (a * 0.3).sin(), (a * 0.3).cos(), a.sin() * (a * 0.3).sin());
-            let aim = object.centre + 0.4 * Vec3::new((a * 1.7).sin(), (a * 2.3).cos(), (a * 1.1).sin());
+            let aim = object.0.centre + 0.4 * Vec3::new((a * 1.7).sin(), (a * 2.3).cos(), (a * 1.1).sin());
             let d = (aim - o).normalize();
-            let Some((t, n)) = object.entry(o, d) else { continue };
+            let Some((t, n)) = object.0.entry(o, d) else { continue };
             // Only where the centre sees the face the ray meets (the search's premise), and the
             // ray is still behind what the centre sees at the march's next step (a ray that
             // clips a corner between two steps is missed by any march).
