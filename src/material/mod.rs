@@ -186,9 +186,9 @@ pub struct RefractiveMaterial {
     /// anywhere else: a mirror's image of a glass ball. Needs a search
     /// ([`CubeLookup::Search`]); the neighbour must carry its own
     /// [`ReflectionProbe`](crate::ReflectionProbe) and a sphere or box exit. On for
-    /// [`mirror`](Self::mirror), off for the dielectric presets: software rasterisers pay the
-    /// neighbour's shading on every pixel of every searched ray (on llvmpipe the glass of
-    /// `mirror_glass` shaded about twice as slowly with it, for nothing there; README).
+    /// [`mirror`](Self::mirror), off for the dielectric presets: the rays that meet the
+    /// neighbour are shaded through it, which costs (on llvmpipe the glass of `mirror_glass`
+    /// shaded about twice as slowly with it, for no gain there; README).
     pub trace_neighbour: bool,
     /// The exit model in use: `exit` resolved for the entity's mesh; set by the plugin.
     pub exit_resolved: ExitSurface,
