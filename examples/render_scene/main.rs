@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --all-features --example render_scene -- assets/scenes/mirror_glass.json \
 //!     --out out.png [--exr out.exr] [--json out.json] [--frames N] [--reference reference/images/mirror_glass.exr] \
-//!     [--heatmap flip.png] [method options]
+//!     [--heatmap flip.png] [--supersample N] [method options]
 //! ```
 //!
 //! The JSON holds the median frame time after warm-up, the same scene's median frame time with
@@ -19,9 +19,11 @@ mod method_args;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use bevy::math::Vec4;
 use bevy_prism::eval::method::{dispersion_name, fresnel_name};
 use bevy_prism::eval::scene::SceneFile;
 use bevy_prism::eval::{metrics, read_exr, stage, write_exr, write_rgb8_png};
+use bevy_prism::headless::LinearImage;
 use clap::Parser;
 
 /// Renders a scene file headless and writes the image (no tone mapping) and its timings.
@@ -47,6 +49,11 @@ struct Args {
     /// FLIP heat map to write (needs --reference)
     #[arg(long)]
     heatmap: Option<PathBuf>,
+    /// Renders N× wider and taller and averages each N×N block (a box filter over every
+    /// pixel, as a path tracer's pixel integral): how much of a method's error is aliasing
+    /// that filtering over the pixel could remove. Timings are of the larger image.
+    #[arg(long, default_value_t = 1)]
+    supersample: u32,
     #[command(flatten)]
     method: method_args::MethodArgs,
 }
@@ -55,7 +62,14 @@ fn run(args: Args) -> Result<(), String> {
     let method = args.method.method()?;
     let assets = stage::default_assets_dir();
     let scene = SceneFile::load(&args.scene, &assets)?;
-    let rendered = stage::render(&scene, &method, &assets, args.frames)?;
+    let n = args.supersample.max(1);
+    let mut large = scene.clone();
+    large.camera.width *= n;
+    large.camera.height *= n;
+    let mut rendered = stage::render(&large, &method, &assets, args.frames)?;
+    if n > 1 {
+        rendered.image = box_downsample(&rendered.image, n);
+    }
     rendered.image.save_png(&args.out).map_err(|e| e.to_string())?;
     println!("wrote {}", args.out.display());
     if let Some(exr) = &args.exr {
@@ -122,6 +136,19 @@ fn run(args: Args) -> Result<(), String> {
         );
     }
     Ok(())
+}
+
+/// The mean of every `n × n` block of `image`.
+fn box_downsample(image: &LinearImage, n: u32) -> LinearImage {
+    let (width, height) = (image.width / n, image.height / n);
+    let pixels = (0..height)
+        .flat_map(|y| (0..width).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let sum: Vec4 = (0..n * n).map(|i| image.get(x * n + i % n, y * n + i / n)).sum();
+            sum / (n * n) as f32
+        })
+        .collect();
+    LinearImage { width, height, pixels }
 }
 
 fn main() -> ExitCode {

@@ -317,6 +317,10 @@ impl Staged {
             }
             if !waiting {
                 self.renderer.settle(120);
+                let errors = self.renderer.pipeline_errors();
+                if !errors.is_empty() {
+                    return Err(format!("shaders failed to compile:\n{}", errors.join("\n")));
+                }
                 return Ok(());
             }
             self.renderer.step(1);

@@ -44,15 +44,17 @@ use bevy::asset::RenderAssetUsages;
 use bevy::camera::{Hdr, RenderTarget};
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::log::LogPlugin;
+use bevy::material::descriptor::PipelineDescriptor;
 use bevy::prelude::*;
 use bevy::render::pipelined_rendering::PipelinedRenderingPlugin;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::{
-    Extent3d, PipelineCache, PollType, TextureDimension, TextureFormat, TextureUsages,
+    CachedPipelineState, Extent3d, PipelineCache, PollType, TextureDimension, TextureFormat, TextureUsages,
 };
 use bevy::render::renderer::{RenderAdapterInfo, RenderDevice, RenderQueue};
 use bevy::render::texture::GpuImage;
 use bevy::render::{RenderApp, RenderPlugin};
+use bevy::shader::{ShaderCacheError, ShaderDefVal};
 use bevy::time::TimeUpdateStrategy;
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
@@ -266,6 +268,50 @@ impl HeadlessRenderer {
             }
         }
         max_frames
+    }
+
+    /// The render and compute pipelines whose shaders failed to compile, each as its label,
+    /// the crate's shader definitions it was specialized with (`PRISM_*`) and the error. Bevy
+    /// only logs these and draws nothing with the pipeline, so an image can look plausible
+    /// while a variant of a shader is broken; tests check this after warming up.
+    pub fn pipeline_errors(&self) -> Vec<String> {
+        let Some(cache) = self.render_world().and_then(|w| w.get_resource::<PipelineCache>()) else {
+            return Vec::new();
+        };
+        cache
+            .pipelines()
+            .filter_map(|p| {
+                let CachedPipelineState::Err(err) = &p.state else { return None };
+                // These two are retried by Bevy once the shader is loaded.
+                if matches!(
+                    err,
+                    ShaderCacheError::ShaderNotLoaded(_) | ShaderCacheError::ShaderImportNotYetAvailable
+                ) {
+                    return None;
+                }
+                let (label, defs) = match &p.descriptor {
+                    PipelineDescriptor::RenderPipelineDescriptor(d) => (
+                        d.label.clone(),
+                        d.fragment.as_ref().map(|f| f.shader_defs.clone()).unwrap_or_default(),
+                    ),
+                    PipelineDescriptor::ComputePipelineDescriptor(d) => {
+                        (d.label.clone(), d.shader_defs.clone())
+                    }
+                };
+                let defs: Vec<String> = defs
+                    .iter()
+                    .filter_map(|d| {
+                        let (name, value) = match d {
+                            ShaderDefVal::Bool(n, v) => (n, v.to_string()),
+                            ShaderDefVal::Int(n, v) => (n, v.to_string()),
+                            ShaderDefVal::UInt(n, v) => (n, v.to_string()),
+                        };
+                        name.starts_with("PRISM_").then(|| format!("{name}={value}"))
+                    })
+                    .collect();
+                Some(format!("{} [{}]: {err}", label.as_deref().unwrap_or("unlabelled"), defs.join(" ")))
+            })
+            .collect()
     }
 
     /// Whether the app asked to exit (Bevy does so after a fatal render error).

@@ -112,7 +112,7 @@ fn baked_cubemap_round_trips() {
     let handle = r.world().resource::<AssetServer>().load("six.ktx2");
     let probe = spawn_mirror(&mut r, BakedCubemap(handle));
     let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(2);
     let view = r.read_main_view().unwrap();
     let (compared, bad) = compare_robust(&view, predict_mirror(&camera, six_colours), 0.05);
@@ -146,7 +146,7 @@ fn missing_or_corrupt_baked_file_falls_back_to_live() {
         let handle = r.world().resource::<AssetServer>().load(name);
         spawn_mirror(&mut r, BakedCubemap(handle));
         let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
-        r.settle(20);
+        settle_shaders(&mut r, 20);
         r.step(4);
         assert!(r.exit_requested().is_none(), "{name}: render error");
         let view = r.read_main_view().unwrap();

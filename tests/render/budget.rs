@@ -108,7 +108,7 @@ fn on_change_follows_what_changed() {
     let mut r = renderer();
     every_face_every_frame(&mut r);
     let ([a, b], red) = two_islands(&mut r);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(5);
     assert_eq!(stats(&r).faces_rendered, 0, "converged: nothing renders");
     assert!(near(seen(&mut r, a, Vec3::X), Vec3::X, 0.05), "A sees the box on +X");
@@ -141,7 +141,7 @@ fn once_is_ready_after_its_bounces_and_then_frozen() {
     r.world_mut().insert_resource(CaptureBudget { bounces: 4, ..default() });
     let red = spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 0.8, Vec3::X);
     spawn_camera(&mut r, Vec3::new(0.0, 1.0, 5.0), Vec3::ZERO);
-    r.settle(10);
+    settle_shaders(&mut r, 10);
     let probe = r
         .world_mut()
         .spawn((
@@ -188,7 +188,7 @@ fn faces_no_view_samples_are_not_rendered() {
         .spawn((plane, material, ReflectionProbe { resolution: 16, ..default() }, Transform::IDENTITY))
         .id();
     spawn_camera(&mut r, Vec3::new(0.5, 0.3, 4.0), Vec3::ZERO);
-    r.settle(10);
+    settle_shaders(&mut r, 10);
     r.step(3);
     let behind = cubemap::face_uv(Vec3::NEG_Z).0;
     let front = cubemap::face_uv(Vec3::Z).0;
@@ -282,7 +282,7 @@ fn budgeted_churn_returns_to_baseline() {
     let sphere = mesh(&mut r, sphere(0.3));
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
     let cycle = |r: &mut HeadlessRenderer, i: u32| churn_cycle(r, &sphere, &mirror, i);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     for i in 0..10 {
         cycle(&mut r, i);
     }
@@ -469,7 +469,7 @@ fn auto_resolution_follows_screen_size_without_flashing_black() {
     let (far, near_) = (10.0, 1.6);
     assert_eq!((predict(far), predict(near_)), (8, 64), "the scene spans the range");
     let mut camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, far), Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(24);
     let resolution = |r: &HeadlessRenderer| r.world().get::<ProbeCubemap>(probe).unwrap().resolution;
     assert_eq!(resolution(&r), predict(far), "far away");

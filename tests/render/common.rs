@@ -207,11 +207,19 @@ pub fn set_probe_updates(r: &mut HeadlessRenderer, update: ProbeUpdate) {
     }
 }
 
+/// Steps until no pipeline waits for its shaders (`HeadlessRenderer::settle`), then fails the
+/// test if any failed to compile: Bevy only logs that and draws nothing with the pipeline.
+pub fn settle_shaders(r: &mut HeadlessRenderer, max_frames: u32) {
+    r.settle(max_frames);
+    let errors = r.pipeline_errors();
+    assert!(errors.is_empty(), "shaders failed to compile:\n{}", errors.join("\n"));
+}
+
 /// Steps until pipelines are compiled, with probes paused so that their first capture happens
 /// at a known frame.
 pub fn warm_up(r: &mut HeadlessRenderer) {
     set_probe_updates(r, ProbeUpdate::Paused);
-    r.settle(20);
+    settle_shaders(r, 20);
     set_probe_updates(r, ProbeUpdate::EveryFrame);
 }
 

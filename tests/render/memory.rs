@@ -138,7 +138,7 @@ fn static_scene_keeps_memory_flat() {
         ));
     }
     spawn_camera(&mut r, Vec3::new(0.0, 1.0, 4.0), Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(30);
 
     let (gpu, before, prepared_before) = (GpuObjectCounts::of(&r), counts(&mut r), prepared.get());
@@ -175,7 +175,7 @@ fn probe_object_churn_returns_to_baseline() {
     let sphere = mesh(&mut r, sphere(0.5));
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
     let cycle = |r: &mut HeadlessRenderer, i: u32| churn_cycle(r, &sphere, &mirror, i);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     for i in 0..10 {
         cycle(&mut r, i);
     }

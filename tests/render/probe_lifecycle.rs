@@ -27,7 +27,7 @@ fn despawned_probes_free_views_and_images() {
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, Vec3::X);
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
-    r.settle(10);
+    settle_shaders(&mut r, 10);
     let images = r.world().resource::<Assets<Image>>().len();
     let gpu = gpu_images(&r);
     assert_eq!(live_views(&mut r), 0);
@@ -77,7 +77,7 @@ fn bad_probes_do_not_break_the_scene() {
     );
     let good = spawn(&mut r, ReflectionProbe { resolution: 16, ..default() }, Transform::IDENTITY);
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
-    r.settle(10);
+    settle_shaders(&mut r, 10);
     r.step(2);
     assert!(r.exit_requested().is_none(), "a render error ended the app");
 

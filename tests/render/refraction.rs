@@ -20,7 +20,7 @@ fn scene_with(
     let material = if single { one_interface(material) } else { centre_lookup(material) };
     spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 128);
     let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(2);
     assert!(r.exit_requested().is_none(), "render error");
     (r, camera)
@@ -85,7 +85,7 @@ fn fresnel_rim_brightens_towards_grazing() {
     let optics = material.optics();
     spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material.clone(), 128);
     let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(2);
     let view = r.read_main_view().unwrap();
     let predict = |x, y| {

@@ -11,6 +11,8 @@ use bevy_prism::headless::{HeadlessRenderer, LinearImage};
 use bevy_prism::optics::luminance;
 use bevy_prism::prelude::*;
 
+use crate::common::settle_shaders;
+
 const SIZE: u32 = 128;
 
 fn render(sky: &str, objects: bool, model: &str) -> (HeadlessRenderer, LinearImage) {
@@ -21,7 +23,7 @@ fn render(sky: &str, objects: bool, model: &str) -> (HeadlessRenderer, LinearIma
     let sky = r.world().resource::<AssetServer>().load(scene::sky_path(sky));
     let camera = r.main_camera();
     r.world_mut().spawn((camera, EquirectSkybox::new(sky), scene::camera_start()));
-    r.settle(60);
+    settle_shaders(&mut r, 60);
     r.step(4);
     assert!(r.exit_requested().is_none(), "render error");
     let image = r.read_main_view().unwrap();

@@ -151,7 +151,7 @@ fn assert_bad_sky_keeps_scene_running(path: &str) {
     let probe = r.world_mut().spawn(ReflectionProbe { resolution: 16, ..default() }).id();
     let camera = r.main_camera();
     let cam = r.world_mut().spawn((camera, EquirectSkybox::new(sky.clone()), Transform::IDENTITY)).id();
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(5);
     assert!(r.exit_requested().is_none());
     let state = r.world().resource::<AssetServer>().get_load_state(sky.id());
@@ -192,7 +192,7 @@ fn sky_lights_the_scene() {
         EquirectSkybox { environment_light: Some(intensity), face_size: 32, ..EquirectSkybox::new(sky) },
         Transform::from_xyz(0.0, 0.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
     ));
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     r.step(2);
     let view = r.read_main_view().unwrap();
     let want = albedo * c * intensity * Exposure::default().exposure();

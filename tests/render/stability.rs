@@ -19,7 +19,7 @@ fn settle(r: &mut HeadlessRenderer, name: &str) -> LinearImage {
 
 /// [`settle`] where black texels are predicted (light trapped inside an object).
 fn settle_any(r: &mut HeadlessRenderer, name: &str) -> LinearImage {
-    r.settle(20);
+    settle_shaders(r, 20);
     r.step(2);
     assert!(r.exit_requested().is_none(), "render error");
     let view = r.read_main_view().unwrap();
@@ -256,7 +256,7 @@ fn facing_refractive_probes_stay_bounded() {
         spawn_refractive_sphere(&mut r, Vec3::new(x, 0.0, 0.0), 0.5, m, 16);
     }
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO);
-    r.settle(20);
+    settle_shaders(&mut r, 20);
     let brightest = 0.9 + 1e-3;
     let mut last = None;
     for frame in 0..300 {
