@@ -399,6 +399,7 @@ impl RefractiveMaterial {
             absorption,
             thickness: m.thickness,
             internal_bounces: m.internal_bounces,
+            environment_mean: Vec3::ZERO,
         }
     }
 }

@@ -98,6 +98,19 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 #endif
 }
 
+// The mean of the probe cubemap over all directions (optics::exit::InnerPath's
+// `environment_mean`): its coarsest level, where the render world writes the mean over all
+// six faces into every face after each copy (probe/render/mips.rs). A cubemap of your own
+// without mips gives its +X face's centre texel.
+fn environment_mean() -> vec3<f32> {
+#ifdef PRISM_ENVIRONMENT
+    let coarsest = f32(textureNumLevels(environment) - 1u);
+    return textureSampleLevel(environment, nearest_sampler, vec3(1.0, 0.0, 0.0), coarsest).rgb;
+#else
+    return vec3(0.0);
+#endif
+}
+
 // The probe cubemap's texel in direction `dir` (optics::lookup's CubeLookup::Centre).
 fn by_direction(dir: vec3<f32>) -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
@@ -213,13 +226,15 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
         }
     }
     // Light that came in leaves again: what is still inside after the last exit followed
-    // leaves, read by direction (placed approximately, not lost): through one more exit of a
-    // sphere or box, refracted there (along the reflected ray under total internal
-    // reflection), or along its inner ray for an exit map (one more exit would be a march).
-    // From an eye inside a path can be trapped for good.
+    // leaves (placed approximately, not lost): through one more exit of a sphere or box,
+    // refracted there (along the reflected ray under total internal reflection), read by
+    // direction; from a mesh, in no particular direction (light trapped by total internal
+    // reflection in a mesh's thin parts turns at every bounce, and one more exit would be a
+    // march): it sees the environment's mean. From an eye inside a path can be trapped for
+    // good.
     if x.ok && entered {
 #if PRISM_EXIT == 3
-        out += x.inner_weight * optics::finite(by_direction(x.inner_d));
+        out += x.inner_weight * optics::finite(environment_mean());
 #else
         let last = inner_exit(x.ray_o, x.inner_d, x.inner_weight, ior, space);
         out += last.weight * optics::finite(by_direction(select(last.inner_d, last.ray_d, last.share > 0.0)));

@@ -9,10 +9,11 @@
 //! critical angle everything is reflected (total internal reflection). Light keeps
 //! `exp(−σ·ℓ)` along each inner segment of length `ℓ` (Beer–Lambert). Light that came in from
 //! outside leaves again (run its path backwards), so what is still inside after the last
-//! bounce leaves, read by direction: through one more exit of a sphere or box (all of it,
-//! refracted there), along its inner ray for a mesh's exit map (one more exit would cost a
-//! march). It is placed approximately, never lost, never created (the weights of the rays
-//! that leave sum to at most one). With the eye inside a path can be trapped for good, and
+//! bounce leaves: through one more exit of a sphere or box (all of it, refracted there, read
+//! by direction), and from a mesh in no particular direction, seeing the environment's mean
+//! ([`InnerPath::environment_mean`]; one more exit would cost a march, and light trapped in a
+//! mesh's thin parts turns at every bounce). It is placed approximately, never lost, never
+//! created (the weights of the rays that leave sum to at most one). With the eye inside a path can be trapped for good, and
 //! that rest is dropped.
 //!
 //! Exit models, from the cheapest:
@@ -116,8 +117,8 @@ pub trait Interior {
     }
 
     /// Whether an exit is computed in closed form (spheres, boxes: no search). Then the light
-    /// still inside after the last bounce leaves through one more exit; otherwise along its
-    /// inner ray (see [`InnerPath::radiance`]).
+    /// still inside after the last bounce leaves through one more exit; otherwise it sees the
+    /// environment's mean (see [`InnerPath::radiance`]).
     fn analytic(&self) -> bool {
         true
     }
@@ -233,6 +234,13 @@ pub struct InnerPath {
     /// path backwards), only where is approximate. A path from an eye inside can be trapped for
     /// good (total internal reflection between parallel faces), and its rest is dropped.
     pub entered: bool,
+    /// The environment's mean radiance over all directions: what the light still inside a
+    /// mesh (an interior that is not [`analytic`](Interior::analytic)) after the last bounce
+    /// sees as it leaves. Such light is mostly trapped by total internal reflection in thin
+    /// parts, turning at every bounce, so it leaves in no particular direction; one ray along
+    /// its inner direction (as before 2026-12-17) picks one arbitrary texel of the
+    /// environment.
+    pub environment_mean: Vec3,
 }
 
 impl InnerPath {
@@ -240,9 +248,10 @@ impl InnerPath {
     /// unit `dir` that carries `throughput` of the pixel's light, `env(origin, direction,
     /// throughput)` giving what a ray leaving the object sees (see
     /// [`SurfaceOptics::shade_through`](super::SurfaceOptics::shade_through)). With
-    /// [`entered`](Self::entered), the light still inside after the last bounce is looked up
-    /// with throughput 0 (by direction): where it leaves through one more exit if the interior
-    /// is [`analytic`](Interior::analytic), else along its inner ray.
+    /// [`entered`](Self::entered), the light still inside after the last bounce leaves: looked
+    /// up with throughput 0 (by direction) where it leaves through one more exit if the
+    /// interior is [`analytic`](Interior::analytic), else as
+    /// [`environment_mean`](Self::environment_mean).
     pub fn radiance(
         &self,
         interior: &dyn Interior,
@@ -271,10 +280,14 @@ impl InnerPath {
         if !self.entered {
             return out;
         }
-        // What is still inside leaves, read by direction (throughput 0): through one more exit
-        // of an analytic proxy, refracted there (along the reflected ray under total internal
-        // reflection), or along its inner ray.
-        match interior.exit(o, d).filter(|_| interior.analytic()) {
+        // What is still inside leaves: through one more exit of an analytic proxy, refracted
+        // there (along the reflected ray under total internal reflection) and read by
+        // direction (throughput 0); from a mesh in no particular direction, seeing the
+        // environment's mean.
+        if !interior.analytic() {
+            return out + weight * self.environment_mean;
+        }
+        match interior.exit(o, d) {
             Some((t, normal)) => {
                 let (transmitted, _, inner) = self.split(d, normal);
                 out + weight
@@ -302,7 +315,14 @@ mod tests {
     use super::*;
 
     fn path(ior: f32, bounces: u32) -> InnerPath {
-        InnerPath { ior, fresnel: FresnelModel::Exact, bounces, absorption: Vec3::ZERO, entered: true }
+        InnerPath {
+            ior,
+            fresnel: FresnelModel::Exact,
+            bounces,
+            absorption: Vec3::ZERO,
+            entered: true,
+            environment_mean: Vec3::ZERO,
+        }
     }
 
     #[test]

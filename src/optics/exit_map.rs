@@ -205,7 +205,7 @@ impl Interior for LayeredExitMap {
         Some((t, crossing.normal))
     }
 
-    /// One more exit would be a march: the light still inside leaves along its inner ray.
+    /// One more exit would be a march: the light still inside sees the environment's mean.
     fn analytic(&self) -> bool {
         false
     }

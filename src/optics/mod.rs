@@ -242,6 +242,12 @@ pub struct SurfaceOptics {
     pub thickness: f32,
     /// Internal reflections followed after the first exit (with an exit surface).
     pub internal_bounces: u32,
+    /// The environment's mean radiance over all directions: what light still inside a mesh
+    /// after the last bounce sees as it leaves ([`exit::InnerPath::environment_mean`]). The
+    /// shader reads it from its probe cubemap's coarsest mip level; zero from
+    /// [`RefractiveMaterial::optics`](crate::RefractiveMaterial::optics), which knows no
+    /// environment.
+    pub environment_mean: Vec3,
 }
 
 impl SurfaceOptics {
@@ -308,6 +314,7 @@ impl SurfaceOptics {
                     bounces: self.internal_bounces,
                     absorption: self.absorption,
                     entered: !inside,
+                    environment_mean: self.environment_mean,
                 };
                 if inside && let Some(interior) = interior {
                     // The eye is inside: this point is an exit; what reflects stays inside.
@@ -493,6 +500,7 @@ mod tests {
             absorption: Vec3::ZERO,
             thickness: 1.0,
             internal_bounces: 0,
+            environment_mean: Vec3::ZERO,
         };
         let env = |d: Vec3| if d.z < 0.0 { Vec3::new(1.0, 0.0, 0.0) } else { Vec3::new(0.0, 0.0, 1.0) };
         let i = Vec3::new(0.3, 0.0, -1.0).normalize();

@@ -144,6 +144,7 @@ mod tests {
             absorption: Vec3::ZERO,
             thickness: 1.0,
             internal_bounces: 4,
+            environment_mean: Vec3::ZERO,
         }
     }
 

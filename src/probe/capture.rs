@@ -94,7 +94,10 @@ fn face_image(resolution: u32, layers: u32) -> Image {
 
 fn cube_image(resolution: u32) -> Image {
     let mut image = face_image(resolution, 6);
-    image.texture_descriptor.usage &= !TextureUsages::RENDER_ATTACHMENT;
+    // A full mip chain, written by the render world after each copy (probe/render/mips.rs).
+    image.texture_descriptor.mip_level_count = resolution.max(1).ilog2() + 1;
+    image.texture_descriptor.usage =
+        (image.texture_descriptor.usage & !TextureUsages::RENDER_ATTACHMENT) | TextureUsages::STORAGE_BINDING;
     image.texture_view_descriptor =
         Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
     image

@@ -221,6 +221,13 @@ pub enum ProbeBackground {
 /// Half-float precision: relative error ≤ 2⁻¹¹ (0.05 %, 5 mm at 10 m). Bilinear filtering
 /// blends distances across silhouettes into surfaces that are not there: read distances with
 /// a nearest-texel sampler, as the material's search does.
+///
+/// The image has a full mip chain: after each frame's faces are copied in, the render world
+/// rebuilds every level below the first from the one above (2×2 means, alpha included, which
+/// below level 0 is a mean distance and no distance map), except the last (1 × 1), which
+/// holds the mean over all six faces in every face: the environment's mean, which the
+/// material reads for light leaving a glass mesh after its last internal bounce (exact for
+/// power-of-two sizes; odd levels drop their last row and column).
 #[derive(Component, Clone, Debug, Reflect)]
 #[reflect(Component, Debug, Clone)]
 pub struct ProbeCubemap {

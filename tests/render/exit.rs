@@ -299,6 +299,7 @@ fn diamond_cube_reflects_inside_and_creates_no_light() {
         bounces: 0,
         absorption: Vec3::ZERO,
         entered: true,
+        environment_mean: Vec3::ZERO,
     };
     let trapped = (0..VIEW * VIEW)
         .filter(|i| {
@@ -314,6 +315,76 @@ fn diamond_cube_reflects_inside_and_creates_no_light() {
     let brightest = wall.rects.iter().map(|r| r.2.max_element()).fold(SKY.max_element(), f32::max);
     let max = view.pixels.iter().map(|p| p.truncate().max_element()).fold(0.0, f32::max);
     assert!(max <= brightest + 0.01, "a pixel of {max} exceeds the brightest input {brightest}");
+}
+
+/// A box traced as exact exits but treated as a mesh (no closed form): what is still inside
+/// after the last bounce sees the environment's mean, as the shader's exit-map path does.
+struct AsMesh(BoxInterior);
+
+impl Interior for AsMesh {
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        self.0.exit(origin, dir)
+    }
+
+    fn analytic(&self) -> bool {
+        false
+    }
+}
+
+/// A diamond-index cube drawn through its mesh exit map, with no internal bounce followed:
+/// the light that total internal reflection keeps inside at the first exit leaves as the mean
+/// of the probe cubemap (predicted from its six faces read back), so those pixels show the
+/// checker wall's grey mean, not the light or dark tile along one inner ray (the tolerance is
+/// below half the tiles' difference) and not black.
+#[test]
+fn light_trapped_in_a_mesh_leaves_as_the_environment_mean() {
+    let wall = checker_wall(1.5, 0.25, 24);
+    let half = Vec3::splat(0.35);
+    let rotation = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.5);
+    let material = RefractiveMaterial { internal_bounces: 0, ..glass(2.42, ExitSurface::Mesh) };
+    let (mut r, view, camera) = render(
+        &wall,
+        Cuboid::from_size(half * 2.0).into(),
+        Transform::from_rotation(rotation),
+        material.clone(),
+        Vec3::new(0.0, 0.0, 2.5),
+    );
+    assert_eq!(bad_texels(&view), (0, 0));
+    let probe = r.world_mut().query_filtered::<Entity, With<ReflectionProbe>>().single(r.world()).unwrap();
+    let faces: Vec<_> = (0..6).map(|f| r.read_probe_face(probe, f).unwrap()).collect();
+    let mean = faces
+        .iter()
+        .map(|f| f.pixels.iter().map(|p| p.truncate()).sum::<Vec3>() / f.pixels.len() as f32)
+        .sum::<Vec3>()
+        / 6.0;
+    let interior = AsMesh(BoxInterior { centre: Vec3::ZERO, rotation, half });
+    let entry = box_entry(rotation, half);
+    let with_mean = bevy_prism::optics::SurfaceOptics { environment_mean: mean, ..material.optics() };
+    let dropped = material.optics();
+    let through = predict(&wall, &interior, entry, &with_mean, &camera, Vec3::ZERO);
+    let without = predict(&wall, &interior, entry, &dropped, &camera, Vec3::ZERO);
+    // The pixels where the trapped light shows (it changes the prediction by over 0.15).
+    let (mut n, mut wrong) = (0, 0);
+    for y in 1..VIEW - 1 {
+        for x in 1..VIEW - 1 {
+            let (Some((lo, hi)), Some(a), Some(b)) =
+                (envelope_within(&through, x, y, 1), through(x, y), without(x, y))
+            else {
+                continue;
+            };
+            if (a - b).max_element() < 0.15 {
+                continue;
+            }
+            n += 1;
+            let got = rgb(view.get(x, y));
+            wrong += (got.cmplt(lo - 0.1).any() || got.cmpgt(hi + 0.1).any()) as usize;
+        }
+    }
+    assert!(n > 300, "only {n} pixels show trapped light");
+    assert!(
+        wrong * 20 <= n,
+        "{wrong} of the {n} pixels with trapped light off the environment's mean {mean}"
+    );
 }
 
 /// Where exits are fragile: IOR 1 is invisible through both surfaces (the wall exactly), the

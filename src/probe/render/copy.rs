@@ -22,6 +22,7 @@ use bevy::render::renderer::{RenderContext, RenderGraph, RenderGraphSystems, Vie
 use bevy::render::texture::GpuImage;
 use bevy::render::{Render, RenderApp, RenderSystems};
 
+use super::mips::MipChains;
 use crate::probe::ProbeFaceTarget;
 
 /// Face copies of the current frame (render world).
@@ -57,28 +58,33 @@ fn copy_before_main_view(
     _view: ViewQuery<(), (With<ExtractedCamera>, Without<ProbeFaceTarget>)>,
     pending: ResMut<PendingFaceCopies>,
     images: Res<RenderAssets<GpuImage>>,
+    mips: MipChains,
     ctx: RenderContext,
 ) {
-    encode_copies(pending, &images, ctx);
+    encode_copies(pending, &images, mips, ctx);
 }
 
 fn copy_after_cameras(
     pending: ResMut<PendingFaceCopies>,
     images: Res<RenderAssets<GpuImage>>,
+    mips: MipChains,
     ctx: RenderContext,
 ) {
-    encode_copies(pending, &images, ctx);
+    encode_copies(pending, &images, mips, ctx);
 }
 
+/// The copies, then the mip chains of the cubemaps they wrote.
 fn encode_copies(
     mut pending: ResMut<PendingFaceCopies>,
     images: &RenderAssets<GpuImage>,
+    mut mips: MipChains,
     mut ctx: RenderContext,
 ) {
     if pending.done {
         return;
     }
     pending.done = true;
+    let mut written = Vec::new();
     for copy in &pending.copies {
         // Images not yet on the GPU (first frame) are skipped; the cubemap stays as it was.
         let (Some(face), Some(cube)) = (images.get(copy.face), images.get(copy.cube)) else {
@@ -98,5 +104,9 @@ fn encode_copies(
             },
             Extent3d { depth_or_array_layers: 1, ..size },
         );
+        if !written.contains(&copy.cube) {
+            written.push(copy.cube);
+        }
     }
+    mips.rebuild(ctx.command_encoder(), images, written);
 }

@@ -4,10 +4,12 @@
 //!   centre into its alpha channel;
 //! - `copy`: the face-to-cubemap copy, placed so that multi-bounce reflections are
 //!   deterministic;
+//! - `mips`: the cubemap's mip chain, rebuilt after the copy;
 //! - `stale_views`: drops Bevy's per-view caches of capture views that are gone.
 
 mod copy;
 mod distance;
+mod mips;
 mod stale_views;
 
 use bevy::prelude::*;
@@ -21,6 +23,7 @@ pub(super) fn plugin(app: &mut App) {
         ExtractComponentPlugin::<CaptureDistance>::default(),
         distance::plugin,
         copy::plugin,
+        mips::plugin,
         stale_views::plugin,
     ));
 }
