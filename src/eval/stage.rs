@@ -316,11 +316,7 @@ impl Staged {
                 waiting |= world.resource::<Assets<Mesh>>().get(mesh.id()).is_none();
             }
             if !waiting {
-                self.renderer.settle(120);
-                let errors = self.renderer.pipeline_errors();
-                if !errors.is_empty() {
-                    return Err(format!("shaders failed to compile:\n{}", errors.join("\n")));
-                }
+                self.renderer.settle_shaders(120).map_err(|e| e.to_string())?;
                 return Ok(());
             }
             self.renderer.step(1);

@@ -314,6 +314,18 @@ impl HeadlessRenderer {
             .collect()
     }
 
+    /// [`settle`](Self::settle), then an error listing the [`pipeline_errors`](Self::pipeline_errors)
+    /// if any pipeline failed to compile.
+    pub fn settle_shaders(&mut self, max_frames: u32) -> Result<u32> {
+        let frames = self.settle(max_frames);
+        let errors = self.pipeline_errors();
+        if errors.is_empty() {
+            Ok(frames)
+        } else {
+            Err(HeadlessError(format!("shaders failed to compile:\n{}", errors.join("\n"))))
+        }
+    }
+
     /// Whether the app asked to exit (Bevy does so after a fatal render error).
     pub fn exit_requested(&self) -> Option<AppExit> {
         self.app.should_exit()

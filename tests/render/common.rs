@@ -210,9 +210,9 @@ pub fn set_probe_updates(r: &mut HeadlessRenderer, update: ProbeUpdate) {
 /// Steps until no pipeline waits for its shaders (`HeadlessRenderer::settle`), then fails the
 /// test if any failed to compile: Bevy only logs that and draws nothing with the pipeline.
 pub fn settle_shaders(r: &mut HeadlessRenderer, max_frames: u32) {
-    r.settle(max_frames);
-    let errors = r.pipeline_errors();
-    assert!(errors.is_empty(), "shaders failed to compile:\n{}", errors.join("\n"));
+    if let Err(e) = r.settle_shaders(max_frames) {
+        panic!("{e}");
+    }
 }
 
 /// Steps until pipelines are compiled, with probes paused so that their first capture happens

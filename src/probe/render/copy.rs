@@ -108,5 +108,5 @@ fn encode_copies(
             written.push(copy.cube);
         }
     }
-    mips.rebuild(ctx.command_encoder(), images, written);
+    mips.rebuild(ctx.command_encoder(), images, &written);
 }

@@ -10,7 +10,7 @@
 
 use bevy::asset::{embedded_asset, load_embedded_asset};
 use bevy::ecs::system::SystemParam;
-use bevy::platform::collections::{HashMap, HashSet};
+use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::binding_types::{texture_2d_array, texture_storage_2d_array};
@@ -65,10 +65,11 @@ fn init_pipeline(mut commands: Commands, pipeline_cache: Res<PipelineCache>, ass
     commands.insert_resource(MipPipeline { layout, downsample, sphere_mean });
 }
 
-/// Per cubemap texture, one bind group per level below the first (the level above it read,
-/// it written). Kept while the texture lives: views and bind groups are not rebuilt per frame.
+/// Per cubemap, its texture and one bind group per level below the first (the level above it
+/// read, it written). Kept while that texture lives: views and bind groups are not rebuilt per
+/// frame.
 #[derive(Resource, Default)]
-struct MipBindGroups(HashMap<TextureId, Vec<BindGroup>>);
+struct MipBindGroups(HashMap<AssetId<Image>, (TextureId, Vec<BindGroup>)>);
 
 /// What [`MipChains::rebuild`] needs (render world).
 #[derive(SystemParam)]
@@ -86,11 +87,13 @@ impl MipChains<'_> {
         &mut self,
         encoder: &mut CommandEncoder,
         images: &RenderAssets<GpuImage>,
-        cubes: impl IntoIterator<Item = AssetId<Image>>,
+        cubes: &[AssetId<Image>],
     ) {
-        // Textures that are gone (a probe despawned or resized) let go of their bind groups.
-        let live: HashSet<TextureId> = images.iter().map(|(_, image)| image.texture.id()).collect();
-        self.groups.0.retain(|id, _| live.contains(id));
+        // Cubemaps that are gone or got a new texture let go of their bind groups.
+        self.groups.0.retain(|id, (texture, _)| images.get(*id).is_some_and(|i| i.texture.id() == *texture));
+        if cubes.is_empty() {
+            return;
+        }
         let Some(pipeline) = &self.pipeline else { return };
         let (Some(downsample), Some(sphere_mean)) = (
             self.pipeline_cache.get_compute_pipeline(pipeline.downsample),
@@ -103,13 +106,13 @@ impl MipChains<'_> {
             label: Some("bevy_prism probe mips"),
             timestamp_writes: None,
         });
-        for id in cubes {
+        for &id in cubes {
             let Some(cube) = images.get(id) else { continue };
             let levels = cube.texture.mip_level_count();
             if levels < 2 {
                 continue;
             }
-            let groups = self.groups.0.entry(cube.texture.id()).or_insert_with(|| {
+            let (_, groups) = self.groups.0.entry(id).or_insert_with(|| {
                 let view = |level: u32| {
                     cube.texture.create_view(&TextureViewDescriptor {
                         label: Some("bevy_prism probe mip level"),
@@ -119,7 +122,7 @@ impl MipChains<'_> {
                         ..default()
                     })
                 };
-                (1..levels)
+                let groups = (1..levels)
                     .map(|level| {
                         self.device.create_bind_group(
                             "bevy_prism probe mips",
@@ -127,7 +130,8 @@ impl MipChains<'_> {
                             &BindGroupEntries::sequential((&view(level - 1), &view(level))),
                         )
                     })
-                    .collect()
+                    .collect();
+                (cube.texture.id(), groups)
             });
             let size = cube.texture.width();
             for (level, group) in (1..levels).zip(groups.iter()) {
