@@ -194,7 +194,9 @@ fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, space:
 // below SEARCH_MIN_THROUGHPUT, read by direction whatever the pixel. For a sphere with exact
 // Fresnel that is decided here, with no search in the code: software rasterisers would run it
 // (a sphere scaled unevenly, or a material with `reflectance` seen from inside, can carry
-// more; they read by direction too).
+// more; they read by direction too). A mesh's later exits are read by direction too
+// (optics::exit::Interior::searches_later_exits): its exit map places them approximately,
+// and a search from there bought no accuracy (README, ninth run); a box's are searched.
 fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lookup::Footprint) -> vec3<f32> {
 #if PRISM_EXIT == 1
 #if PRISM_FRESNEL == 0
@@ -202,6 +204,8 @@ fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lo
 #else
     return radiance(origin, dir, throughput, f);
 #endif
+#else if PRISM_EXIT == 3
+    return optics::finite(by_direction(dir));
 #else
     return radiance(origin, dir, throughput, f);
 #endif
@@ -280,8 +284,16 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
 
     var reflect_weight = vec3(0.0);
     var refracted = vec3(0.0);
+    // The one ray read at this point besides the inner paths: the mirror reflection with the
+    // eye outside; with the eye inside and one wavelength sample, the light leaving here (whose
+    // reflection goes inside, so no pixel needs both: one lookup in the code instead of two,
+    // which software rasterisers would both run).
+    var surface_dir = mirrored;
+    var surface_f = f_mirrored;
 #ifdef PRISM_HAS_EXIT
     let space = object_space(in.instance_index);
+    var leaving_weight = vec3(0.0);
+    var leaving_throughput = 0.0;
 #endif
 #ifdef PRISM_MIRROR
     reflect_weight = vec3(1.0);
@@ -309,7 +321,14 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
             }
             f = material.reflectance + (1.0 - material.reflectance) * f;
             if leaves {
+#if PRISM_SAMPLES == 1
+                leaving_weight = weight * (1.0 - f);
+                leaving_throughput = 1.0 - f;
+                surface_dir = t_out;
+                surface_f = f_out;
+#else
                 light = (1.0 - f) * radiance(position, t_out, 1.0 - f, f_out);
+#endif
             }
             into = f;
         } else {
@@ -351,8 +370,16 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     }
 #endif
 
-    let reflected = radiance(position, mirrored, carried(reflect_weight), f_mirrored);
-    var color = material.tint.rgb * (reflect_weight * reflected + refracted);
+    var surface_weight = reflect_weight;
+    var surface_throughput = carried(reflect_weight);
+#ifdef PRISM_HAS_EXIT
+    if inside {
+        surface_weight = leaving_weight;
+        surface_throughput = leaving_throughput;
+    }
+#endif
+    let surface_light = radiance(position, surface_dir, surface_throughput, surface_f);
+    var color = material.tint.rgb * (surface_weight * surface_light + refracted);
 #ifdef PRISM_ABSORPTION
     if inside {
         color *= exp(-material.absorption.xyz * eye_distance);

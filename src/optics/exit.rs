@@ -116,6 +116,15 @@ pub trait Interior {
         None
     }
 
+    /// Whether a ray's exits after an internal reflection search the environment (by
+    /// [`SEARCH_MIN_THROUGHPUT`](super::lookup::SEARCH_MIN_THROUGHPUT), as any ray), or read it
+    /// by direction: a mesh's exit map places those exits approximately (its march and
+    /// layers), and on the chart a search from there bought no accuracy (README, ninth run:
+    /// two of three mesh scenes gained by reading by direction) at a sixth of the shading.
+    fn searches_later_exits(&self) -> bool {
+        true
+    }
+
     /// Whether an exit is computed in closed form (spheres, boxes: no search). Then the light
     /// still inside after the last bounce leaves through one more exit; otherwise it sees the
     /// environment's mean (see [`InnerPath::radiance`]).
@@ -263,16 +272,20 @@ impl InnerPath {
         let (mut o, mut d) = (origin, dir);
         let mut weight = Vec3::ONE;
         let mut out = Vec3::ZERO;
-        for _ in 0..=self.bounces {
+        for bounce in 0..=self.bounces {
+            // What the ray carries, for the lookup's choice of search (none for the later
+            // exits of an interior that does not search them).
+            let searched = bounce == 0 || interior.searches_later_exits();
+            let share = |w: Vec3| if searched { throughput * w.max_element() } else { 0.0 };
             let Some((t, normal)) = interior.exit(o, d) else {
                 // No exit (a degenerate proxy): the ray goes on as if the object were not there.
-                return out + weight * env(o, d, throughput * weight.max_element());
+                return out + weight * env(o, d, share(weight));
             };
             let p = o + t * d;
             weight *= (-self.absorption * t).exp();
             let (transmitted, f, inner) = self.split(d, normal);
             if let Some(t_out) = transmitted {
-                out += weight * (1.0 - f) * env(p, t_out, throughput * weight.max_element() * (1.0 - f));
+                out += weight * (1.0 - f) * env(p, t_out, share(weight) * (1.0 - f));
             }
             weight *= f;
             (o, d) = (p, inner);

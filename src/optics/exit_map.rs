@@ -205,6 +205,11 @@ impl Interior for LayeredExitMap {
         Some((t, crossing.normal))
     }
 
+    /// Exits after an internal reflection are read by direction.
+    fn searches_later_exits(&self) -> bool {
+        false
+    }
+
     /// One more exit would be a march: the light still inside sees the environment's mean.
     fn analytic(&self) -> bool {
         false
@@ -410,6 +415,52 @@ mod tests {
             assert!((t - t_ref).abs() < 0.01, "{o} {d}: t {t} vs {t_ref}");
             assert!(n.dot(n_ref) > 0.999, "{o} {d}: normal {n} vs {n_ref}");
         }
+    }
+
+    /// Light leaving a mesh after an internal reflection is read by direction (throughput 0
+    /// to the lookup), however much it carries; its first exit is searched as any ray. A
+    /// diamond-index cube mesh traps light by total internal reflection, so its later exits
+    /// carry more than the search's threshold.
+    #[test]
+    fn later_exits_of_a_mesh_are_read_by_direction() {
+        use crate::optics::FresnelModel;
+        use crate::optics::exit::InnerPath;
+        use crate::optics::lookup::SEARCH_MIN_THROUGHPUT;
+        use std::cell::RefCell;
+        let map = map_of(&Cuboid::new(1.0, 1.0, 1.0).mesh().build(), 64);
+        let path = InnerPath {
+            ior: 2.42,
+            fresnel: FresnelModel::Exact,
+            bounces: 3,
+            absorption: Vec3::ZERO,
+            entered: true,
+            environment_mean: Vec3::ONE,
+        };
+        let seen = RefCell::new(Vec::new());
+        let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
+        path.radiance(&map, Vec3::new(0.1, 0.499, 0.0), dir, 1.0, &|_, d, throughput| {
+            seen.borrow_mut().push((d, throughput));
+            Vec3::ONE
+        });
+        let seen = seen.into_inner();
+        assert!(seen.len() >= 2 && seen[0].1 >= SEARCH_MIN_THROUGHPUT, "{seen:?}");
+        assert!(seen[1..].iter().all(|&(_, t)| t == 0.0), "{seen:?}");
+        // The same path through the analytic box searches what carries enough.
+        let cube = crate::optics::exit::BoxInterior {
+            centre: Vec3::ZERO,
+            half: Vec3::splat(0.5),
+            rotation: bevy::math::Quat::IDENTITY,
+        };
+        let searched = RefCell::new(Vec::new());
+        path.radiance(&cube, Vec3::new(0.1, 0.499, 0.0), dir, 1.0, &|_, _, throughput| {
+            searched.borrow_mut().push(throughput);
+            Vec3::ONE
+        });
+        assert!(
+            searched.borrow()[1..].iter().any(|&t| t >= SEARCH_MIN_THROUGHPUT),
+            "{:?}",
+            searched.borrow()
+        );
     }
 
     /// A torus seen from its centre (in its hole) is entered, then left: every direction in
