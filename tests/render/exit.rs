@@ -220,6 +220,29 @@ fn glass_slab_shifts_the_wall_in_parallel() {
     assert!(shift > 0.05, "the scene must shift the wall visibly ({shift})");
 }
 
+/// An exact shape standing in for the part of a mesh that a test traces: its exits, with the
+/// light that leaves after an internal reflection read by direction, as a mesh's exit map
+/// reads it (`Interior::searches_later_exits`).
+struct AsMeshPart<I>(I);
+
+impl<I: Interior> Interior for AsMeshPart<I> {
+    fn exit(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        self.0.exit(origin, dir)
+    }
+
+    fn entry(&self, origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        self.0.entry(origin, dir)
+    }
+
+    fn searches_later_exits(&self) -> bool {
+        false
+    }
+
+    fn analytic(&self) -> bool {
+        self.0.analytic()
+    }
+}
+
 /// One mesh of two glass boxes, the smaller one behind the larger as the centre of the mesh's
 /// bounding box (inside the larger) sees it: the exit map keeps every surface each direction
 /// crosses, so the wall through the hidden box lies where exact tracing of that box puts it
@@ -237,7 +260,7 @@ fn a_mesh_part_hidden_from_the_exit_maps_centre_refracts_as_traced() {
     let optics = material.optics();
     let (_, view, camera) = render(&wall, object, Transform::IDENTITY, material, Vec3::new(0.9, 0.15, 2.0));
     assert_eq!(bad_texels(&view), (0, 0));
-    let interior = BoxInterior { centre: small.0, rotation: Quat::IDENTITY, half: small.1 };
+    let interior = AsMeshPart(BoxInterior { centre: small.0, rotation: Quat::IDENTITY, half: small.1 });
     // Only the pixels whose ray enters the small box first.
     let entry = move |o: Vec3, d: Vec3| {
         let t = hit_oriented_box(o, d, small.0, Quat::IDENTITY, small.1)?;
@@ -263,7 +286,9 @@ fn a_mesh_part_hidden_from_the_exit_maps_centre_refracts_as_traced() {
         }
     }
     let share = wrong as f32 / n.max(1) as f32;
-    // Measured: 0.8 % of 842 off; 25.8 % with only the nearest surface kept in the map.
+    // Measured: 0.4 % of 842 off (0.8 % while meshes searched their later exits); 25.8 % with
+    // only the nearest surface kept in the map; 8.9 % with the later exits predicted as a
+    // box's (searched), where the mesh reads them by direction.
     assert!(n > 300, "only {n} pixels see the small box");
     assert!(share < 0.05, "{:.1} % of the {n} pixels through the hidden box off", share * 100.0);
 }
