@@ -282,21 +282,19 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     let mirrored = reflect(incident, n);
     let f_mirrored = lookup::footprint(mirrored);
 
-    var reflect_weight = vec3(0.0);
-    var refracted = vec3(0.0);
-    // The one ray read at this point besides the inner paths: the mirror reflection with the
-    // eye outside; with the eye inside and one wavelength sample, the light leaving here (whose
-    // reflection goes inside, so no pixel needs both: one lookup in the code instead of two,
-    // which software rasterisers would both run).
+    // The one ray read at this point besides the inner paths, and its RGB weight: the mirror
+    // reflection with the eye outside; with the eye inside and one wavelength sample, the light
+    // leaving here (whose reflection goes inside, so no pixel needs both: one lookup in the
+    // code instead of two, which software rasterisers would both run).
+    var surface_weight = vec3(0.0);
     var surface_dir = mirrored;
     var surface_f = f_mirrored;
+    var refracted = vec3(0.0);
 #ifdef PRISM_HAS_EXIT
     let space = object_space(in.instance_index);
-    var leaving_weight = vec3(0.0);
-    var leaving_throughput = 0.0;
 #endif
 #ifdef PRISM_MIRROR
-    reflect_weight = vec3(1.0);
+    surface_weight = vec3(1.0);
 #else
     for (var i = 0u; i < #{PRISM_SAMPLES}u; i++) {
         let weight = material.samples[i].xyz;
@@ -322,8 +320,8 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
             f = material.reflectance + (1.0 - material.reflectance) * f;
             if leaves {
 #if PRISM_SAMPLES == 1
-                leaving_weight = weight * (1.0 - f);
-                leaving_throughput = 1.0 - f;
+                // The one sample's weight is 1 in every channel.
+                surface_weight = weight * (1.0 - f);
                 surface_dir = t_out;
                 surface_f = f_out;
 #else
@@ -335,11 +333,11 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
             // WGSL refract returns the zero vector on total internal reflection.
             let t = refract(incident, n, 1.0 / ior);
             if dot(t, t) == 0.0 {
-                reflect_weight += weight;
+                surface_weight += weight;
                 continue;
             }
             let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, 1.0, ior);
-            reflect_weight += weight * f;
+            surface_weight += weight * f;
             start = t;
             bounces = #{PRISM_BOUNCES}u;
             into = 1.0 - f;
@@ -353,11 +351,11 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
         // Before the branch that total internal reflection takes.
         let f_t = lookup::footprint(t);
         if dot(t, t) == 0.0 {
-            reflect_weight += weight;
+            surface_weight += weight;
             continue;
         }
         let f = material.reflectance + (1.0 - material.reflectance) * optics::fresnel(cos_i, n_i, n_t);
-        reflect_weight += weight * f;
+        surface_weight += weight * f;
         var light = radiance(position, t, 1.0 - f, f_t);
 #ifdef PRISM_ABSORPTION
         if !inside {
@@ -370,15 +368,7 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     }
 #endif
 
-    var surface_weight = reflect_weight;
-    var surface_throughput = carried(reflect_weight);
-#ifdef PRISM_HAS_EXIT
-    if inside {
-        surface_weight = leaving_weight;
-        surface_throughput = leaving_throughput;
-    }
-#endif
-    let surface_light = radiance(position, surface_dir, surface_throughput, surface_f);
+    let surface_light = radiance(position, surface_dir, carried(surface_weight), surface_f);
     var color = material.tint.rgb * (surface_weight * surface_light + refracted);
 #ifdef PRISM_ABSORPTION
     if inside {

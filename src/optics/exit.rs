@@ -120,7 +120,8 @@ pub trait Interior {
     /// [`SEARCH_MIN_THROUGHPUT`](super::lookup::SEARCH_MIN_THROUGHPUT), as any ray), or read it
     /// by direction: a mesh's exit map places those exits approximately (its march and
     /// layers), and on the chart a search from there bought no accuracy (README, ninth run:
-    /// two of three mesh scenes gained by reading by direction) at a sixth of the shading.
+    /// two of three mesh scenes gained by reading by direction), while it cost a sixth of
+    /// `glass_suzanne`'s shading.
     fn searches_later_exits(&self) -> bool {
         true
     }

@@ -436,31 +436,27 @@ mod tests {
             entered: true,
             environment_mean: Vec3::ONE,
         };
-        let seen = RefCell::new(Vec::new());
-        let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
-        path.radiance(&map, Vec3::new(0.1, 0.499, 0.0), dir, 1.0, &|_, d, throughput| {
-            seen.borrow_mut().push((d, throughput));
-            Vec3::ONE
-        });
-        let seen = seen.into_inner();
-        assert!(seen.len() >= 2 && seen[0].1 >= SEARCH_MIN_THROUGHPUT, "{seen:?}");
-        assert!(seen[1..].iter().all(|&(_, t)| t == 0.0), "{seen:?}");
+        // The throughput each lookup of one path through `interior` is given.
+        let throughputs = |interior: &dyn Interior| {
+            let seen = RefCell::new(Vec::new());
+            let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
+            path.radiance(interior, Vec3::new(0.1, 0.499, 0.0), dir, 1.0, &|_, _, throughput| {
+                seen.borrow_mut().push(throughput);
+                Vec3::ONE
+            });
+            seen.into_inner()
+        };
+        let seen = throughputs(&map);
+        assert!(seen.len() >= 2 && seen[0] >= SEARCH_MIN_THROUGHPUT, "{seen:?}");
+        assert!(seen[1..].iter().all(|&t| t == 0.0), "{seen:?}");
         // The same path through the analytic box searches what carries enough.
         let cube = crate::optics::exit::BoxInterior {
             centre: Vec3::ZERO,
             half: Vec3::splat(0.5),
             rotation: bevy::math::Quat::IDENTITY,
         };
-        let searched = RefCell::new(Vec::new());
-        path.radiance(&cube, Vec3::new(0.1, 0.499, 0.0), dir, 1.0, &|_, _, throughput| {
-            searched.borrow_mut().push(throughput);
-            Vec3::ONE
-        });
-        assert!(
-            searched.borrow()[1..].iter().any(|&t| t >= SEARCH_MIN_THROUGHPUT),
-            "{:?}",
-            searched.borrow()
-        );
+        let searched = throughputs(&cube);
+        assert!(searched[1..].iter().any(|&t| t >= SEARCH_MIN_THROUGHPUT), "{searched:?}");
     }
 
     /// A torus seen from its centre (in its hole) is entered, then left: every direction in
