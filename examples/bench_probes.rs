@@ -6,7 +6,8 @@
 //! shows why a face costs more with 7 probes than with 1: each face of 7 draws 6 mirrors.
 //!
 //! ```text
-//! cargo run --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256] [--csv out.csv]
+//! cargo run --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
+//!     [--light-clustering cpu|gpu] [--csv out.csv]
 //! ```
 //!
 //! Times are medians of wall-clock frame times (simulation, rendering and waiting for the GPU)
@@ -22,7 +23,7 @@ use bevy::prelude::*;
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::material::CaptureShading;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::ProbeStats;
+use bevy_prism::probe::{LightClustering, ProbeStats};
 use clap::Parser;
 
 /// Frame time with 0, 1 and 7 probes at several face resolutions, in one run.
@@ -38,6 +39,10 @@ struct Args {
     #[arg(long, value_delimiter = ',', default_values_t = [64u32, 128, 256],
           value_parser = clap::value_parser!(u32).range(1..))]
     resolutions: Vec<u32>,
+    /// How Bevy clusters lights: cpu (the plugin's default) or gpu (Bevy's GPU clusterer, five
+    /// passes in every view)
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
+    light_clustering: String,
     /// CSV to write
     #[arg(long)]
     csv: Option<String>,
@@ -58,9 +63,11 @@ fn measure(
     probes: u32,
     resolution: u32,
     shading: CaptureShading,
+    clustering: LightClustering,
 ) -> (Measurement, String) {
     let mut r = HeadlessRenderer::new(size, size);
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().insert_resource(clustering);
     r.world_mut().insert_resource(shading);
     scene::spawn(r.world_mut(), resolution, false);
     let (sphere, mirror) = {
@@ -111,22 +118,26 @@ const VIEW_TEXTURE_BYTES_PER_TEXEL: u64 = 2 * 8 + 4;
 fn main() -> ExitCode {
     let args = Args::parse();
     let simple = CaptureShading::Simplified;
-    let (base, adapter) = measure(args.size, args.frames, 0, 0, simple);
+    let clustering = if args.light_clustering == "gpu" { LightClustering::Gpu } else { LightClustering::Cpu };
+    let (base, adapter) = measure(args.size, args.frames, 0, 0, simple, clustering);
     let mut rows = vec![base];
     for &res in &args.resolutions {
         for (probes, shading) in [(1, simple), (7, simple), (7, CaptureShading::Full)] {
-            rows.push(measure(args.size, args.frames, probes, res, shading).0);
+            rows.push(measure(args.size, args.frames, probes, res, shading, clustering).0);
         }
     }
     let base_ms = rows[0].median_ms;
     println!("adapter: {adapter}");
-    println!("main view {0}x{0}, {1} timed frames per configuration (median)\n", args.size, args.frames);
+    println!(
+        "main view {0}x{0}, {1} timed frames per configuration (median), light clustering {clustering:?}\n",
+        args.size, args.frames
+    );
     println!(
         "| probes | capture shading | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |"
     );
     println!("|---:|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut csv = String::from(
-        "adapter,main_view,probes,capture_shading,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe\n",
+        "adapter,main_view,probes,capture_shading,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe,light_clustering\n",
     );
     for m in &rows {
         let ratio = m.median_ms / base_ms;
@@ -148,7 +159,7 @@ fn main() -> ExitCode {
             mib(views)
         );
         csv += &format!(
-            "{adapter},{},{},{:?},{},{},{:.3},{:.4},{:.5},{},{}\n",
+            "\"{adapter}\",{},{},{:?},{},{},{:.3},{:.4},{:.5},{},{},{clustering:?}\n",
             args.size,
             m.probes,
             m.shading,

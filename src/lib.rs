@@ -110,6 +110,9 @@ pub mod prelude {
 }
 
 /// Adds reflection probes and the refractive material. Add it after `DefaultPlugins`.
+///
+/// It also has Bevy cluster lights on the CPU: Bevy's GPU clusterer runs five passes in every
+/// camera view, and each probe adds six views (see [`probe::LightClustering`] to keep it).
 #[derive(Default)]
 pub struct PrismPlugin;
 

@@ -42,6 +42,10 @@ pub struct MethodArgs {
     /// on (default) or off
     #[arg(long)]
     pub neighbour: Option<String>,
+    /// How Bevy clusters lights: cpu (default; no clustering passes in the probes' capture
+    /// views) or gpu (Bevy's own choice)
+    #[arg(long, value_parser = ["cpu", "gpu"])]
+    pub light_clustering: Option<String>,
 }
 
 impl MethodArgs {
@@ -64,6 +68,7 @@ impl MethodArgs {
             ("--internal-bounces", self.internal_bounces.as_deref()),
             ("--capture", self.capture.as_deref()),
             ("--neighbour", self.neighbour.as_deref()),
+            ("--light-clustering", self.light_clustering.as_deref()),
         ];
         for (flag, value) in options {
             if let Some(value) = value {

@@ -3,6 +3,7 @@
 
 use crate::material::{CaptureShading, DEFAULT_INTERNAL_BOUNCES};
 use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
+use crate::probe::LightClustering;
 
 /// How mirrors and dielectrics are drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -54,6 +55,9 @@ pub struct Method {
     /// Whether mirrors' searched rays trace through the nearest other glass sphere or box
     /// ([`RefractiveMaterial::trace_neighbour`](crate::RefractiveMaterial::trace_neighbour)).
     pub neighbour: bool,
+    /// How Bevy clusters lights (the plugin's [`LightClustering`]; the same for every
+    /// technique unless set).
+    pub light_clustering: LightClustering,
     /// A name for tables; [`label`](Self::label) describes the knobs when empty.
     pub name: String,
 }
@@ -76,6 +80,7 @@ impl Default for Method {
             internal_bounces: DEFAULT_INTERNAL_BOUNCES,
             capture_shading: CaptureShading::Simplified,
             neighbour: true,
+            light_clustering: LightClustering::Cpu,
             name: String::new(),
         }
     }
@@ -115,6 +120,10 @@ impl Method {
         let near = self.near.map_or_else(String::new, |n| format!(" near {n}"));
         let capture = if self.capture_shading == CaptureShading::Full { " capture:full" } else { "" };
         let capture = if self.neighbour { capture.to_string() } else { format!("{capture} no-neighbour") };
+        let capture = match self.light_clustering {
+            LightClustering::Cpu => capture,
+            LightClustering::Gpu => format!("{capture} gpu-clustering"),
+        };
         format!(
             "prism {res}{near} {} {} {}b {} exit:{}+{}{capture}",
             fresnel_name(self.fresnel),
@@ -189,6 +198,13 @@ impl Method {
                     "on" => true,
                     "off" => false,
                     _ => return Err(format!("--neighbour {value:?}: expected on or off")),
+                }
+            }
+            "--light-clustering" => {
+                self.light_clustering = match value {
+                    "cpu" => LightClustering::Cpu,
+                    "gpu" => LightClustering::Gpu,
+                    _ => return Err(format!("--light-clustering {value:?}: expected cpu or gpu")),
                 }
             }
             "--bounces" => {

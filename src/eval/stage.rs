@@ -90,6 +90,7 @@ pub fn stage(scene: &SceneFile, method: &Method, assets: &Path) -> Result<Staged
     // The environment (sky or env light) is the only light, as in the path tracer.
     r.world_mut().insert_resource(GlobalAmbientLight::NONE);
     r.world_mut().insert_resource(method.capture_shading);
+    r.world_mut().insert_resource(method.light_clustering);
     // Every due face every frame, as the seed's method: the chart compares materials and
     // lookups on converged images; budgets are measured by `examples/bench_budget`.
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);

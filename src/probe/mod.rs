@@ -19,6 +19,9 @@
 //!   placed after all captures and before every other camera, which makes multi-bounce
 //!   reflections deterministic.
 //!
+//! `clustering` has Bevy cluster lights on the CPU ([`LightClustering`]): its GPU clusterer
+//! runs five passes in every camera view, and a probe adds six.
+//!
 //! Their systems run in the [`ProbeSystems`] sets, ordered once by [`ProbePlugin`]; order your
 //! own systems against those sets.
 //!
@@ -38,6 +41,7 @@
 
 mod baked;
 mod capture;
+mod clustering;
 mod render;
 mod update;
 
@@ -50,6 +54,7 @@ use bevy::transform::TransformSystems;
 
 pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
+pub use clustering::LightClustering;
 pub use update::{
     BOUNCE_SHARE, CaptureBudget, DEMAND_GAIN, EDGE_MARGIN, ProbeReady, ProbeSampler, ProbeSchedule,
     ProbeStats, ProbeUpdate, RecaptureProbes,
@@ -370,6 +375,6 @@ impl Plugin for ProbePlugin {
                         .before(SimulationLightSystems::CheckLightVisibility),
                 ),
             )
-            .add_plugins((capture::plugin, update::plugin, render::plugin));
+            .add_plugins((capture::plugin, clustering::plugin, update::plugin, render::plugin));
     }
 }

@@ -368,16 +368,11 @@ fn use_probe_shares_one_probe_between_objects() {
     assert_eq!(r.world().resource::<Assets<RefractiveMaterial>>().len(), 2, "no per-entity material copies");
 }
 
-/// Lights light the captures: a matte white box facing a directional light that shines along
-/// the probe's view shows Lambert's `albedo · E / π` at the camera's exposure (Bevy's Burley
-/// diffuse equals Lambert at normal incidence; the dielectric specular is off with
-/// `reflectance: 0`).
-#[test]
-fn lights_light_the_captures() {
-    use bevy::camera::Exposure;
-    let mut r = renderer();
+/// A matte unit cube at x = 3 (its lit face 2.5 m from the origin) with no specular
+/// (`reflectance: 0`); returns its albedo.
+fn matte_box_on_x(r: &mut bevy_prism::headless::HeadlessRenderer) -> Vec3 {
     let albedo = Vec3::new(0.8, 0.5, 0.25);
-    let m = mesh(&mut r, Cuboid::from_length(1.0));
+    let m = mesh(r, Cuboid::from_length(1.0));
     let material = r.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
         base_color: Color::linear_rgb(albedo.x, albedo.y, albedo.z),
         perceptual_roughness: 1.0,
@@ -386,6 +381,18 @@ fn lights_light_the_captures() {
         ..default()
     });
     r.world_mut().spawn((m, MeshMaterial3d(material), Transform::from_xyz(3.0, 0.0, 0.0)));
+    albedo
+}
+
+/// Lights light the captures: a matte white box facing a directional light that shines along
+/// the probe's view shows Lambert's `albedo · E / π` at the camera's exposure (Bevy's Burley
+/// diffuse equals Lambert at normal incidence; the dielectric specular is off with
+/// `reflectance: 0`).
+#[test]
+fn lights_light_the_captures() {
+    use bevy::camera::Exposure;
+    let mut r = renderer();
+    let albedo = matte_box_on_x(&mut r);
     let illuminance = 1000.0 * core::f32::consts::PI;
     r.world_mut().spawn((
         DirectionalLight { illuminance, shadow_maps_enabled: false, ..default() },
@@ -398,6 +405,44 @@ fn lights_light_the_captures() {
     let want = albedo * illuminance / core::f32::consts::PI * Exposure::default().exposure();
     let got = rgb(r.read_probe_face(probe, 0).unwrap().mean_uv(0.45, 0.45, 0.55, 0.55));
     assert!(near(got, want, 0.01), "lit face {got}, Lambert predicts {want}");
+}
+
+/// Point lights light the captures, with the plugin's CPU light clustering (the default) and
+/// with Bevy's GPU clustering kept (`LightClustering::Gpu`): a matte box face 2.5 m from a
+/// point light at the probe's centre shows `albedo · (Φ / 4π) / d² / π` times Bevy's range
+/// falloff `(1 − (d / range)⁴)²` at the camera's exposure (light and eye along the normal:
+/// Burley diffuse is Lambert's there, and `reflectance: 0` has no specular). A light left out
+/// of the captures' clusters would give black.
+#[test]
+fn point_lights_light_the_captures() {
+    use bevy::camera::Exposure;
+    use bevy::light::cluster::GlobalClusterSettings;
+    use bevy_prism::probe::LightClustering;
+    for mode in [LightClustering::Cpu, LightClustering::Gpu] {
+        let mut r = renderer();
+        r.world_mut().insert_resource(mode);
+        let albedo = matte_box_on_x(&mut r);
+        let (lumens, range, d) = (60_000.0, 20.0, 2.5_f32);
+        r.world_mut().spawn((
+            PointLight { intensity: lumens, range, radius: 0.0, shadow_maps_enabled: false, ..default() },
+            Transform::IDENTITY,
+        ));
+        let probe = r.world_mut().spawn(ReflectionProbe { resolution: 32, ..default() }).id();
+        spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+        warm_up(&mut r);
+        r.step(1);
+        let gpu = r.world().resource::<GlobalClusterSettings>().gpu_clustering.is_some();
+        assert_eq!(gpu, mode == LightClustering::Gpu, "{mode:?}: Bevy clusters on the GPU: {gpu}");
+        let falloff = (1.0 - (d / range).powi(4)).powi(2);
+        let pi = core::f32::consts::PI;
+        let want = albedo * lumens / (4.0 * pi) / (d * d) * falloff / pi * Exposure::default().exposure();
+        // The four centre texels, 1.8° off the normal (cos³ = 0.997).
+        let got = rgb(r.read_probe_face(probe, 0).unwrap().mean_uv(0.48, 0.48, 0.52, 0.52));
+        assert!(
+            want.x > 0.15 && near(got, want, 0.01),
+            "{mode:?}: lit face {got}, the point light predicts {want}"
+        );
+    }
 }
 
 /// Captures draw glass and mirrors with the simplified copy of their material (no internal
