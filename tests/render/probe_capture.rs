@@ -436,7 +436,7 @@ fn point_lights_light_the_captures() {
         let falloff = (1.0 - (d / range).powi(4)).powi(2);
         let pi = core::f32::consts::PI;
         let want = albedo * lumens / (4.0 * pi) / (d * d) * falloff / pi * Exposure::default().exposure();
-        // The four centre texels, 1.8° off the normal (cos³ = 0.997).
+        // The four centre texels, 2.5° off the normal (cos³ = 0.997).
         let got = rgb(r.read_probe_face(probe, 0).unwrap().mean_uv(0.48, 0.48, 0.52, 0.52));
         assert!(
             want.x > 0.15 && near(got, want, 0.01),
