@@ -71,6 +71,48 @@ impl fmt::Display for GpuObjectCounts {
     }
 }
 
+/// Resident memory of this process in bytes, split by what backs it (Linux
+/// `/proc/self/status`; zeros elsewhere).
+///
+/// A leak of heap or of GPU memory on a software driver (lavapipe allocates it on the heap) is
+/// *anonymous* memory. File-backed pages are the executable and libraries mapped in as code
+/// runs; they come and go with the page cache, and a test binary that links Bevy maps about
+/// 1.5 GB of them, so leak tests judge the anonymous part and report the other.
+///
+/// ```
+/// let now = bevy_prism::headless::ResidentMemory::now();
+/// assert!(now.anonymous <= now.total());
+/// ```
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ResidentMemory {
+    /// Anonymous and shared-memory pages (`RssAnon` + `RssShmem`), bytes.
+    pub anonymous: u64,
+    /// File-backed pages (`RssFile`), bytes.
+    pub file: u64,
+}
+
+impl ResidentMemory {
+    /// This process's resident memory now.
+    pub fn now() -> Self {
+        let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+            return Self::default();
+        };
+        let kb = |key: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(key))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+                .map_or(0, |kb| kb * 1024)
+        };
+        Self { anonymous: kb("RssAnon:") + kb("RssShmem:"), file: kb("RssFile:") }
+    }
+
+    /// All resident pages, bytes.
+    pub fn total(&self) -> u64 {
+        self.anonymous + self.file
+    }
+}
+
 /// Resident memory of this process in bytes (Linux `/proc/self/statm`; 0 elsewhere).
 pub fn resident_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/statm")

@@ -26,7 +26,8 @@
 //!
 //! - `image`: [`LinearImage`], a read-back layer, and its PNG output;
 //! - `readback`: copying GPU textures to the CPU;
-//! - `memory`: [`GpuObjectCounts`] and [`resident_bytes`] for leak tests and benchmarks.
+//! - `memory`: [`GpuObjectCounts`], [`ResidentMemory`] and [`resident_bytes`] for leak tests
+//!   and benchmarks.
 
 mod image;
 mod memory;
@@ -60,7 +61,7 @@ use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 
 pub use image::LinearImage;
-pub use memory::{GpuObjectCounts, resident_bytes};
+pub use memory::{GpuObjectCounts, ResidentMemory, resident_bytes};
 
 use crate::PrismPlugin;
 use crate::probe::ProbeCubemap;

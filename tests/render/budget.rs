@@ -273,8 +273,8 @@ fn bad_budget_and_interval_fall_back() {
 /// images, materials, GPU images and GPU objects at their baseline, and resident memory flat.
 #[test]
 fn budgeted_churn_returns_to_baseline() {
-    use crate::memory::{MAX_GROWTH, churn_cycle, counts, slope};
-    use bevy_prism::headless::{GpuObjectCounts, resident_bytes};
+    use crate::memory::{MAX_GROWTH, churn_cycle, counts, growth};
+    use bevy_prism::headless::{GpuObjectCounts, ResidentMemory};
     let mut r = renderer();
     r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 4, ..default() });
     mirror_ring(&mut r, 3, 4);
@@ -300,12 +300,12 @@ fn budgeted_churn_returns_to_baseline() {
         cycle(&mut r, i);
         assert!(stats(&r).faces_rendered <= 4, "cycle {i}: over budget");
         if i % 10 == 0 {
-            samples.push(resident_bytes());
+            samples.push(ResidentMemory::now());
         }
     }
-    let growth = slope(&samples) / 10.0;
+    let (growth, report) = growth(&samples, 10.0);
     assert!(r.exit_requested().is_none());
-    assert!(growth <= MAX_GROWTH, "resident memory grows {:.1} kB per cycle", growth / 1e3);
+    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
     let (after, counted) = snapshot(&mut r);
     assert_eq!(counted, before, "views, images, materials or GPU images left behind");
     let pairs = [

@@ -6,7 +6,11 @@
 //! exact proxies that show a leak or a per-frame rebuild without noise. The bound on resident
 //! growth, 16 kB per frame (or cycle), is far below what issue 14 measured (0.7–2.8 MB per
 //! frame on lavapipe) and above the allocator's noise (≤ 7 kB per frame in
-//! `examples/bench_memory`).
+//! `examples/bench_memory`). It applies to the anonymous pages, where a heap or GPU-memory
+//! leak lands ([`ResidentMemory`]); the file-backed pages of the test binary's code are
+//! reported beside it. Counting all pages, `static_scene_keeps_memory_flat` failed CI twice
+//! (16.5 and 26.4 kB per frame) on builds whose standalone runs grew 0.0–0.4 kB per frame,
+//! also after the tests before it in one process.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -17,7 +21,7 @@ use bevy::render::erased_render_asset::ExtractedAssets as ExtractedMaterials;
 use bevy::render::render_asset::{ExtractedAssets, RenderAssets};
 use bevy::render::texture::GpuImage;
 use bevy::render::{Render, RenderApp, RenderSystems};
-use bevy_prism::headless::{GpuObjectCounts, HeadlessRenderer, resident_bytes};
+use bevy_prism::headless::{GpuObjectCounts, HeadlessRenderer, ResidentMemory};
 use bevy_prism::optics::DispersionSampling;
 use bevy_prism::prelude::*;
 use bevy_prism::probe::ProbeFaceCamera;
@@ -54,6 +58,28 @@ impl Preparations {
     fn get(&self) -> (usize, usize) {
         (self.materials.load(Ordering::Relaxed), self.images.load(Ordering::Relaxed))
     }
+}
+
+/// How resident memory grew over `samples`, taken every `every` frames or cycles: the
+/// least-squares slope of its anonymous part per frame or cycle (what leak tests bound: see
+/// [`ResidentMemory`]), and a report for failure messages that tells a steady leak (both
+/// halves grow) from a one-off step, with the file-backed part beside it.
+pub fn growth(samples: &[ResidentMemory], every: f64) -> (f64, String) {
+    let anonymous: Vec<u64> = samples.iter().map(|s| s.anonymous).collect();
+    let file: Vec<u64> = samples.iter().map(|s| s.file).collect();
+    let (first, second) = anonymous.split_at(anonymous.len() / 2);
+    let step = anonymous.windows(2).map(|w| w[1] as i64 - w[0] as i64).max().unwrap_or(0);
+    let growth = slope(&anonymous) / every;
+    let report = format!(
+        "anonymous {:.1} kB per step (halves {:.1}, {:.1}; largest single step {} kB), file-backed {:.1} kB per step, over {} samples",
+        growth / 1e3,
+        slope(first) / every / 1e3,
+        slope(second) / every / 1e3,
+        step / 1000,
+        slope(&file) / every / 1e3,
+        samples.len()
+    );
+    (growth, report)
 }
 
 /// Least-squares slope of `samples` per step.
@@ -146,16 +172,16 @@ fn static_scene_keeps_memory_flat() {
     let mut samples = Vec::new();
     for _ in 0..150 {
         r.step(1);
-        samples.push(resident_bytes());
+        samples.push(ResidentMemory::now());
         let events = r.world().resource::<Messages<AssetEvent<RefractiveMaterial>>>();
         modified += events
             .iter_current_update_messages()
             .filter(|e| matches!(e, AssetEvent::Added { .. } | AssetEvent::Modified { .. }))
             .count();
     }
-    let growth = slope(&samples);
+    let (growth, report) = growth(&samples, 1.0);
     assert!(r.exit_requested().is_none());
-    assert!(growth <= MAX_GROWTH, "resident memory grows {:.1} kB per frame", growth / 1e3);
+    assert!(growth <= MAX_GROWTH, "resident memory grows per frame: {report}");
     assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects changed");
     assert_eq!(counts(&mut r), before, "views, images, materials or GPU images changed");
     assert_eq!(prepared.get(), prepared_before, "(materials, images) prepared again in a static scene");
@@ -184,12 +210,12 @@ fn probe_object_churn_returns_to_baseline() {
     let mut samples = Vec::new();
     for i in 0..100 {
         cycle(&mut r, i);
-        samples.push(resident_bytes());
+        samples.push(ResidentMemory::now());
     }
     r.step(2);
-    let growth = slope(&samples);
+    let (growth, report) = growth(&samples, 1.0);
     assert!(r.exit_requested().is_none());
-    assert!(growth <= MAX_GROWTH, "resident memory grows {:.1} kB per cycle", growth / 1e3);
+    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
     assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
     assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects left behind");
 }
