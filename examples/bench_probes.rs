@@ -20,6 +20,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use bevy::prelude::*;
+use bevy_prism::eval::method::Method;
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::material::CaptureShading;
 use bevy_prism::prelude::*;
@@ -118,7 +119,13 @@ const VIEW_TEXTURE_BYTES_PER_TEXEL: u64 = 2 * 8 + 4;
 fn main() -> ExitCode {
     let args = Args::parse();
     let simple = CaptureShading::Simplified;
-    let clustering = if args.light_clustering == "gpu" { LightClustering::Gpu } else { LightClustering::Cpu };
+    // The sweep's parser, so that both tools read the option alike.
+    let mut method = Method::default();
+    if let Err(e) = method.set_option("--light-clustering", &args.light_clustering) {
+        eprintln!("{e}");
+        return ExitCode::FAILURE;
+    }
+    let clustering = method.light_clustering;
     let (base, adapter) = measure(args.size, args.frames, 0, 0, simple, clustering);
     let mut rows = vec![base];
     for &res in &args.resolutions {

@@ -6,7 +6,8 @@
 # every other pair, and the summary gives per scene the median of the pairs' ratios
 # default ÷ seed. Run it on an otherwise idle machine.
 #   scripts/cost_ab.sh [PAIRS] [SCENE ...]      (default: 8 pairs of mirror_glass and glass_suzanne)
-# Writes bench/results/cost-ab-<date>-<adapter>.csv and prints the summary.
+# Writes bench/results/cost-ab-<date>-<adapter>.csv (or -2, -3, ... beside an earlier one of
+# the day) and prints the summary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -41,7 +42,13 @@ EOF
     done
 done
 ADAPTER="$(python3 -c 'import csv, sys; print(next(csv.DictReader(open(sys.argv[1])))["adapter"].split()[0].lower())' "$ROWS")"
+# A day's earlier file (committed figures) is kept: later runs get -2, -3, ...
 OUT="bench/results/cost-ab-$(date +%Y-%m-%d)-$ADAPTER.csv"
+n=2
+while [ -e "$OUT" ]; do
+    OUT="bench/results/cost-ab-$(date +%Y-%m-%d)-$ADAPTER-$n.csv"
+    n=$((n + 1))
+done
 cp "$ROWS" "$OUT"
 python3 - "$OUT" <<'EOF'
 import csv, statistics, sys
