@@ -7,7 +7,7 @@
 //! ```
 //!
 //! Each row builds a fresh headless app, steps `warmup` frames, then `frames` more (or `cycles`
-//! spawn/resize/despawn cycles), sampling resident memory (`/proc/self/statm`) after each. The
+//! spawn/resize/despawn cycles), sampling resident memory (all pages, `headless::resident_bytes`) after each. The
 //! growth per frame is the least-squares slope of those samples, which is robust to the
 //! allocator's step-wise growth; the peak is the largest sample. GPU objects are wgpu-core's
 //! live buffers, textures, texture views, bind groups and samplers.

@@ -20,7 +20,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use bevy::prelude::*;
-use bevy_prism::eval::method::Method;
+use bevy_prism::eval::method::parse_light_clustering;
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::material::CaptureShading;
 use bevy_prism::prelude::*;
@@ -120,12 +120,13 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let simple = CaptureShading::Simplified;
     // The sweep's parser, so that both tools read the option alike.
-    let mut method = Method::default();
-    if let Err(e) = method.set_option("--light-clustering", &args.light_clustering) {
-        eprintln!("{e}");
-        return ExitCode::FAILURE;
-    }
-    let clustering = method.light_clustering;
+    let clustering = match parse_light_clustering(&args.light_clustering) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let (base, adapter) = measure(args.size, args.frames, 0, 0, simple, clustering);
     let mut rows = vec![base];
     for &res in &args.resolutions {

@@ -200,13 +200,7 @@ impl Method {
                     _ => return Err(format!("--neighbour {value:?}: expected on or off")),
                 }
             }
-            "--light-clustering" => {
-                self.light_clustering = match value {
-                    "cpu" => LightClustering::Cpu,
-                    "gpu" => LightClustering::Gpu,
-                    _ => return Err(format!("--light-clustering {value:?}: expected cpu or gpu")),
-                }
-            }
+            "--light-clustering" => self.light_clustering = parse_light_clustering(value)?,
             "--bounces" => {
                 self.bounces =
                     value.parse().map_err(|_| format!("--bounces {value:?}: expected an integer >= 0"))?
@@ -217,6 +211,15 @@ impl Method {
             self.name.clear();
         }
         Ok(true)
+    }
+}
+
+/// `cpu` or `gpu`.
+pub fn parse_light_clustering(value: &str) -> Result<LightClustering, String> {
+    match value {
+        "cpu" => Ok(LightClustering::Cpu),
+        "gpu" => Ok(LightClustering::Gpu),
+        _ => Err(format!("--light-clustering {value:?}: expected cpu or gpu")),
     }
 }
 
@@ -321,6 +324,9 @@ mod tests {
         assert!(m.label().ends_with(" capture:full"), "{}", m.label());
         assert!(m.set_option("--capture", "some").unwrap_err().contains("simple or full"));
         assert!(m.set_option("--lookup", "search:0+8").unwrap_err().contains("--lookup"));
+        assert!(m.set_option("--light-clustering", "gpu").unwrap());
+        assert_eq!(m.light_clustering, LightClustering::Gpu);
+        assert!(m.set_option("--light-clustering", "GPU").unwrap_err().contains("cpu or gpu"));
         assert!(m.set_option("--technique", "seed").unwrap());
         assert_eq!((m.fresnel, m.resolution), (FresnelModel::Ratio, Some(64)));
         assert!(m.set_option("--technique", "standard").unwrap());

@@ -113,10 +113,8 @@ impl ResidentMemory {
     }
 }
 
-/// Resident memory of this process in bytes (Linux `/proc/self/statm`; 0 elsewhere).
+/// Resident memory of this process in bytes, all pages ([`ResidentMemory::total`]; 0 off
+/// Linux).
 pub fn resident_bytes() -> u64 {
-    std::fs::read_to_string("/proc/self/statm")
-        .ok()
-        .and_then(|s| s.split_whitespace().nth(1).and_then(|p| p.parse::<u64>().ok()))
-        .map_or(0, |pages| pages * 4096)
+    ResidentMemory::now().total()
 }
