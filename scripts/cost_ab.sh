@@ -10,10 +10,7 @@
 # the day) and prints the summary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
-export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/xdg-runtime}"
-mkdir -p "$XDG_RUNTIME_DIR"
+source scripts/env.sh
 PAIRS="${1:-8}"
 shift || true
 SCENES=("$@")

@@ -5,11 +5,8 @@
 # --noise-floor).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VENV="${PRISM_REF_VENV:-/var/tmp/prism-ref-venv}"
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-    "$VENV/bin/pip" install -q -r reference/requirements.txt
-fi
+source scripts/env.sh
+reference_venv
 "$VENV/bin/python" reference/make_axes_hdri.py
 "$VENV/bin/python" reference/render.py assets/scenes/*.json --out-dir reference/images
 if [ "${1:-}" = "--noise-floor" ]; then

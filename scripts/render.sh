@@ -4,9 +4,6 @@
 #   [--screenshot FILE.png] [--sky sky|sunset|studio|city] [--size 512] [--frames 8] [--resolution 128]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-# Mesa's Vulkan WSI complains on headless machines without it.
-export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
+source scripts/env.sh
 if [[ " $* " != *" --screenshot "* ]]; then set -- --screenshot showcase.png "$@"; fi
 cargo run --locked --all-features --example showcase -- --headless "$@"

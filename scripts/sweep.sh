@@ -4,15 +4,8 @@
 # the default method's FLIP for the regression test. Run it on an otherwise idle machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_prism-target}"
-export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/xdg-runtime}"
-mkdir -p "$XDG_RUNTIME_DIR"
-VENV="${PRISM_REF_VENV:-/var/tmp/prism-ref-venv}"
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-    "$VENV/bin/pip" install -q -r reference/requirements.txt
-fi
+source scripts/env.sh
+reference_venv
 DATE="$(date +%Y-%m-%d)"
 EXTRA=()
 [ -d /var/tmp/prism-seed1 ] && EXTRA+=(--noise-floor /var/tmp/prism-seed1)

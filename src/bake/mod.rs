@@ -17,7 +17,9 @@ use std::path::PathBuf;
 use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 
-use crate::probe::{BakedState, ProbeCubemap, ProbeSchedule, ProbeUpdate, ReflectionProbe};
+use crate::probe::{
+    BakedState, ProbeCubemap, ProbeSchedule, ProbeSystems, ProbeUpdate, ReflectionProbe, WholeCubemapRead,
+};
 
 /// On a [`ReflectionProbe`]: write its cubemap to `path` as KTX2 once it is captured (see the
 /// module docs); a [`ProbeBaked`] message follows.
@@ -69,8 +71,18 @@ pub struct BakePlugin;
 
 impl Plugin for BakePlugin {
     fn build(&self, app: &mut App) {
-        app.add_message::<ProbeBaked>().add_systems(Last, start_bakes);
+        app.add_message::<ProbeBaked>()
+            .add_systems(PostUpdate, read_whole_cubemaps.before(ProbeSystems::Update))
+            .add_systems(Last, start_bakes);
     }
+}
+
+/// A bake writes every face, seen or not by the cameras.
+fn read_whole_cubemaps(
+    probes: Query<Entity, (With<BakeProbe>, Without<Baking>)>,
+    mut whole: MessageWriter<WholeCubemapRead>,
+) {
+    whole.write_batch(probes.iter().map(WholeCubemapRead));
 }
 
 /// Starts a readback of every [`BakeProbe`]'s cubemap whose needed faces were all captured in
@@ -86,7 +98,8 @@ fn start_bakes(
     for (entity, bake, probe, cube, schedule, baked) in &probes {
         // A probe bound to a baked file holds it as it is; a live one must be captured.
         let bound = matches!(baked, Some(BakedState::Bound(id)) if *id == cube.image.id());
-        let captured = schedule.captured_before();
+        // A probe whose faces render every frame is never "captured before" this frame.
+        let captured = schedule.captured();
         let converged = probe.update != ProbeUpdate::Once || schedule.ready;
         if !(bound || captured && converged) {
             continue;

@@ -50,7 +50,9 @@ use bevy::render::{Render, RenderApp, RenderSystems};
 pub use filter::environment_light;
 use filter::{EnvironmentFilter, FilterLog};
 
-use crate::probe::{BakedCubemap, ProbeCubemap, ProbeSchedule, ProbeSky, ProbeSystems, ReflectionProbe};
+use crate::probe::{
+    BakedCubemap, ProbeCubemap, ProbeSchedule, ProbeSky, ProbeSystems, ReflectionProbe, WholeCubemapRead,
+};
 
 /// On a [`ReflectionProbe`]: also light Bevy's `StandardMaterial` meshes with the probe's live
 /// cubemap (GGX-prefiltered specular and diffuse irradiance, filtered only when the cubemap
@@ -199,7 +201,8 @@ impl Plugin for ProbeLightPlugin {
                     .chain()
                     .after(ProbeSystems::Update)
                     .before(VisibilitySystems::CheckVisibility),
-            );
+            )
+            .add_systems(PostUpdate, read_whole_cubemaps.before(ProbeSystems::Update));
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app
                 .insert_resource(log)
@@ -212,6 +215,11 @@ impl Plugin for ProbeLightPlugin {
                 );
         }
     }
+}
+
+/// A light is filtered from every face of its probe's cubemap, seen or not by the cameras.
+fn read_whole_cubemaps(lights: Query<Entity, With<ProbeLight>>, mut whole: MessageWriter<WholeCubemapRead>) {
+    whole.write_batch(lights.iter().map(WholeCubemapRead));
 }
 
 /// Removes the light of a probe that lost its [`ProbeLight`] or was despawned.

@@ -47,7 +47,10 @@
 //! probe root use that probe). An entity that resolves to no probe keeps whatever
 //! `environment` you set (for example a skybox cubemap). If one material asset is shared by
 //! entities that resolve to *different* probes, each further probe's entities get their own
-//! copy of the material (logged once), since a material binds one cubemap.
+//! copy of the material (logged once), since a material binds one cubemap. An image of your
+//! own that is not a filterable cube texture, or a file that fails to load, is set aside with
+//! an error ([`check_cube_texture`] says why) and put back once it is one; meanwhile the
+//! material renders without it.
 
 use bevy::asset::embedded_asset;
 use bevy::mesh::MeshVertexBufferLayoutRef;
@@ -97,10 +100,13 @@ fn nearest_sampler_image() -> Image {
 }
 
 mod capture_lod;
+mod environment;
 mod exit_map;
 mod probes;
 
 pub use capture_lod::{CAPTURE_MIRROR_SEARCH, CaptureShading};
+
+pub use environment::check_cube_texture;
 
 pub use exit_map::EXIT_MAP_RESOLUTION;
 
@@ -212,6 +218,10 @@ pub struct RefractiveMaterial {
     #[texture(9, dimension = "cube")]
     pub neighbour_sky: Option<Handle<Image>>,
     /// The cubemap sampled; set automatically from the entity's probe (see the module docs).
+    /// With one of your own, light trapped in a mesh ([`ExitSurface::Mesh`]) sees the mean of
+    /// its six faces at its coarsest mip level: give it a full mip chain, as
+    /// [`equirect_to_cubemap`](crate::skybox::equirect_to_cubemap) does (without mips that
+    /// mean is of the six texels at the faces' centres).
     #[texture(1, dimension = "cube")]
     #[sampler(2)]
     pub environment: Option<Handle<Image>>,
@@ -348,6 +358,9 @@ impl RefractiveMaterial {
         }
         let (lookup, problem) = m.lookup.sanitized();
         m.lookup = lookup;
+        problems.extend(problem);
+        let (exit, problem) = m.exit.sanitized();
+        m.exit = exit;
         problems.extend(problem);
         for (name, color, max) in [
             ("tint", &mut m.tint, f32::INFINITY),
@@ -625,7 +638,7 @@ impl Plugin for RefractiveMaterialPlugin {
         app.add_plugins(MaterialPlugin::<RefractiveMaterial>::default())
             .register_type::<RefractiveMaterial>()
             .register_type::<UseProbe>()
-            .add_plugins((probes::plugin, exit_map::plugin, capture_lod::plugin))
+            .add_plugins((probes::plugin, exit_map::plugin, capture_lod::plugin, environment::plugin))
             .add_systems(
                 PostUpdate,
                 (
@@ -636,6 +649,7 @@ impl Plugin for RefractiveMaterialPlugin {
                             probes::update_probe_table,
                             exit_map::update_exit_maps,
                             probes::bind_materials,
+                            environment::set_aside_bad_cubemaps,
                             capture_lod::update_capture_twins,
                         )
                             .chain(),
@@ -655,13 +669,22 @@ impl Plugin for RefractiveMaterialPlugin {
     }
 }
 
-/// The vertex positions of a triangle mesh, if it has them as `Float32x3`.
-fn mesh_positions(mesh: &Mesh) -> Option<Vec<Vec3>> {
-    match mesh.attribute(Mesh::ATTRIBUTE_POSITION)? {
-        bevy::mesh::VertexAttributeValues::Float32x3(p) => Some(p.iter().map(|p| Vec3::from(*p)).collect()),
-        _ => None,
+/// The vertex positions of a triangle mesh, if it has them as `Float32x3`; an error if its
+/// data has left the main world ([`MESH_IN_RENDER_WORLD_ONLY`]).
+fn mesh_positions(mesh: &Mesh) -> Result<Option<Vec<Vec3>>, &'static str> {
+    match mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION) {
+        Err(_) => Err(MESH_IN_RENDER_WORLD_ONLY),
+        Ok(Some(bevy::mesh::VertexAttributeValues::Float32x3(p))) => {
+            Ok(Some(p.iter().map(|p| Vec3::from(*p)).collect()))
+        }
+        Ok(_) => Ok(None),
     }
 }
+
+/// Why the plugin cannot read a mesh's vertices: Bevy drops a mesh's data from the main world
+/// once it is on the GPU when its `asset_usage` is `RENDER_WORLD` only.
+const MESH_IN_RENDER_WORLD_ONLY: &str =
+    "its data is in the render world only (RenderAssetUsages::RENDER_WORLD; keep MAIN_WORLD too)";
 
 /// Edited materials look different in captures: `OnChange` probes re-capture.
 fn recapture_on_material_edits(

@@ -13,7 +13,7 @@
 //! use it prepared again (once per doubling).
 
 use bevy::asset::uuid_handle;
-use bevy::platform::collections::HashMap;
+use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 use bevy::render::render_resource::ShaderType;
 use bevy::render::storage::ShaderBuffer;
@@ -59,10 +59,12 @@ pub struct ProbeRow {
 }
 
 impl ProbeRow {
-    fn new(centre: Vec3, sky: &ProbeSky) -> Self {
+    /// The row of a probe at `centre` with background `sky`, whose skybox materials bind if
+    /// `skybox` (one that is not a usable cube texture, or has not loaded, is not bound).
+    fn new(centre: Vec3, sky: &ProbeSky, skybox: bool) -> Self {
         Self {
             centre: centre.extend(1.0),
-            sky: Vec3::splat(sky.brightness).extend(sky.skybox.is_some() as u32 as f32),
+            sky: Vec3::splat(sky.brightness).extend(skybox as u32 as f32),
             clear: sky.clear.to_vec4(),
             sky_from_world: Mat3::from_quat(sky.rotation.inverse()),
             ..default()
@@ -130,6 +132,7 @@ pub(super) fn update_probe_table(
     mut table: ResMut<ProbeTable>,
     mut buffers: ResMut<Assets<ShaderBuffer>>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
+    mut skies: super::environment::SkyCheck,
 ) {
     let table = &mut *table;
     let free = &mut table.free;
@@ -149,7 +152,8 @@ pub(super) fn update_probe_table(
             let rows = (slot + 1).next_power_of_two().max(INITIAL_ROWS);
             table.rows.resize(rows, ProbeRow::default());
         }
-        let mut row = ProbeRow::new(transform.translation(), sky);
+        let skybox = skies.usable(probe, &sky.skybox).is_some();
+        let mut row = ProbeRow::new(transform.translation(), sky, skybox);
         if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
             row = row.with_object(transform, material);
             if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.exit_resolved {
@@ -195,11 +199,15 @@ struct Binding {
 
 impl Binding {
     fn holds(&self, m: &RefractiveMaterial) -> bool {
-        let probe = self.probe.as_ref().is_none_or(|(cube, sky, slot)| {
-            m.environment.as_ref().map(|h| h.id()) == Some(cube.id())
-                && m.sky == *sky
-                && m.probe_slot == *slot
-        });
+        // Without a probe, a cubemap of your own stays; one a probe bound (it has a slot) goes.
+        let probe = match &self.probe {
+            None => m.probe_slot.is_none(),
+            Some((cube, sky, slot)) => {
+                m.environment.as_ref().map(|h| h.id()) == Some(cube.id())
+                    && m.sky == *sky
+                    && m.probe_slot == *slot
+            }
+        };
         let map = self.exit_map.as_ref().map(|(h, c)| (h.id(), *c));
         let neighbour = match &self.neighbour {
             None => m.neighbour.is_none(),
@@ -217,10 +225,20 @@ impl Binding {
     }
 
     fn apply(&self, m: &mut RefractiveMaterial) {
-        if let Some((cube, sky, slot)) = &self.probe {
-            m.environment = Some(cube.clone());
-            m.sky = sky.clone();
-            m.probe_slot = *slot;
+        match &self.probe {
+            Some((cube, sky, slot)) => {
+                m.environment = Some(cube.clone());
+                m.sky = sky.clone();
+                m.probe_slot = *slot;
+            }
+            // The probe is gone (despawned, or no longer a probe): so is what it bound, which
+            // would hold its cubemap alive and point at a table row another probe may take.
+            None if m.probe_slot.is_some() => {
+                m.environment = None;
+                m.sky = None;
+                m.probe_slot = None;
+            }
+            None => {}
         }
         m.exit_resolved = self.exit;
         m.exit_map = self.exit_map.as_ref().map(|(h, _)| h.clone());
@@ -312,6 +330,9 @@ pub(super) fn bind_materials(
     mut resolved: ResMut<ResolvedExits>,
     mut exit_maps: ResMut<super::exit_map::ExitMaps>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
+    mut skies: super::environment::SkyCheck,
+    reflection_probes: Query<(), With<ReflectionProbe>>,
+    mut not_probes: Local<HashSet<(Entity, Entity)>>,
 ) {
     for event in mesh_events.read() {
         if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
@@ -323,28 +344,42 @@ pub(super) fn bind_materials(
     for (entity, mut handle, use_probe, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
         let probe_entity = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
+        if let Some(&UseProbe(p)) = use_probe
+            && !reflection_probes.contains(p)
+            && not_probes.insert((entity, p))
+        {
+            warn!(
+                "UseProbe on {entity} names {p}, which is not a ReflectionProbe: its material samples no cubemap"
+            );
+        }
         let neighbour = probe_entity
             .filter(|_| material.trace_neighbour)
             .and_then(|p| nearest_neighbour(&table, p, material.optics().reflectance >= 1.0))
             .and_then(|(q, shape)| {
                 let (cube, sky) = probes.get(q).ok()?;
-                Some(((*table.slots.get(&q)?, shape), cube.image.clone(), sky.skybox.clone()))
+                Some(((*table.slots.get(&q)?, shape), cube.image.clone(), skies.usable(q, &sky.skybox)))
             });
         let probe = probe_entity.and_then(|p| {
-            probes
-                .get(p)
-                .ok()
-                .map(|(cube, sky)| (cube.image.clone(), sky.skybox.clone(), table.slots.get(&p).copied()))
+            let (cube, sky) = probes.get(p).ok()?;
+            Some((cube.image.clone(), skies.usable(p, &sky.skybox), table.slots.get(&p).copied()))
         });
-        let mut exit = match (material.exit, mesh) {
+        let mut exit = match (material.exit.sanitized().0, mesh) {
             (ExitSurface::Auto, Some(mesh)) => match resolved.0.get(&mesh.id()) {
                 Some(exit) => *exit,
                 // A mesh still loading refracts at one interface until it is there.
-                None => match meshes.get(mesh.id()).and_then(super::mesh_positions) {
-                    Some(positions) => {
+                None => match meshes.get(mesh.id()).map(super::mesh_positions) {
+                    Some(Ok(Some(positions))) => {
                         *resolved.0.entry(mesh.id()).or_insert(ExitSurface::Auto.resolve(&positions))
                     }
-                    None => ExitSurface::None,
+                    Some(Err(why)) => {
+                        warn!(
+                            "RefractiveMaterial of {entity}: ExitSurface::Auto needs the vertices of mesh {}, \
+                             but {why}; it refracts at one interface",
+                            mesh.id()
+                        );
+                        *resolved.0.entry(mesh.id()).or_insert(ExitSurface::None)
+                    }
+                    _ => ExitSurface::None,
                 },
             },
             (ExitSurface::Auto, None) => ExitSurface::None,

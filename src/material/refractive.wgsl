@@ -98,14 +98,25 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 #endif
 }
 
-// The mean of the probe cubemap over all directions (optics::exit::InnerPath's
-// `environment_mean`): its coarsest level, where the render world writes the mean over all
-// six faces into every face after each copy (probe/render/mips.rs). A cubemap of your own
-// without mips gives its +X face's centre texel.
+// The mean of the environment cubemap over all directions (optics::exit::InnerPath's
+// `environment_mean`): the mean of its six faces' texels at the coarsest level. A probe's
+// coarsest level holds the mean over all six faces in every face (probe/render/mips.rs), a
+// cubemap of your own with a full mip chain (skybox::equirect_to_cubemap's) each face's mean;
+// reading all six gives the environment's mean for both (one face alone gave that face's).
+// A cubemap without mips gives the mean of its six face centres' texels.
 fn environment_mean() -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
     let coarsest = f32(textureNumLevels(environment) - 1u);
-    return textureSampleLevel(environment, nearest_sampler, vec3(1.0, 0.0, 0.0), coarsest).rgb;
+    let x = vec3(1.0, 0.0, 0.0);
+    let y = vec3(0.0, 1.0, 0.0);
+    let z = vec3(0.0, 0.0, 1.0);
+    let faces = textureSampleLevel(environment, nearest_sampler, x, coarsest).rgb
+        + textureSampleLevel(environment, nearest_sampler, -x, coarsest).rgb
+        + textureSampleLevel(environment, nearest_sampler, y, coarsest).rgb
+        + textureSampleLevel(environment, nearest_sampler, -y, coarsest).rgb
+        + textureSampleLevel(environment, nearest_sampler, z, coarsest).rgb
+        + textureSampleLevel(environment, nearest_sampler, -z, coarsest).rgb;
+    return faces / 6.0;
 #else
     return vec3(0.0);
 #endif

@@ -92,6 +92,25 @@ impl ExitSurface {
         ExitSurface::Mesh
     }
 
+    /// The model, or [`Auto`](Self::Auto) and a message where a sphere's or box's centre is
+    /// not finite or its size not finite and positive (a shape with no inside: the shader's
+    /// exit would be NaN or never found).
+    pub fn sanitized(self) -> (Self, Option<String>) {
+        let ok = match self {
+            ExitSurface::Sphere { centre, radius } => {
+                centre.is_finite() && radius.is_finite() && radius > 0.0
+            }
+            ExitSurface::Box { centre, half_extents } => {
+                centre.is_finite() && half_extents.is_finite() && half_extents.min_element() > 0.0
+            }
+            _ => true,
+        };
+        if ok {
+            return (self, None);
+        }
+        (ExitSurface::Auto, Some(format!("exit {self:?} has no finite inside; using Auto")))
+    }
+
     /// The model's index in the shader (`PRISM_EXIT`): 0 none, 1 sphere, 2 box, 3 mesh.
     pub fn shader_index(self) -> u32 {
         match self {
@@ -362,6 +381,36 @@ mod tests {
         );
         assert_eq!(ExitSurface::None.resolve(&[]), ExitSurface::None);
         assert_eq!(ExitSurface::Auto.resolve(&[]), ExitSurface::None);
+    }
+
+    /// Spheres and boxes with no finite inside fall back to `Auto`, saying which values;
+    /// proper ones and the other models pass unchanged.
+    #[test]
+    fn shapes_without_an_inside_fall_back_to_auto() {
+        let sphere = |centre, radius| ExitSurface::Sphere { centre, radius };
+        let cuboid = |centre, half_extents| ExitSurface::Box { centre, half_extents };
+        for bad in [
+            sphere(Vec3::ZERO, 0.0),
+            sphere(Vec3::ZERO, -1.0),
+            sphere(Vec3::ZERO, f32::NAN),
+            sphere(Vec3::new(f32::INFINITY, 0.0, 0.0), 1.0),
+            cuboid(Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0)),
+            cuboid(Vec3::ZERO, Vec3::new(1.0, f32::NAN, 1.0)),
+            cuboid(Vec3::splat(f32::NAN), Vec3::ONE),
+        ] {
+            let (fixed, message) = bad.sanitized();
+            assert_eq!(fixed, ExitSurface::Auto, "{bad:?}");
+            assert!(message.is_some_and(|m| m.contains(&format!("{bad:?}"))), "{bad:?}");
+        }
+        for good in [
+            sphere(Vec3::X, 0.5),
+            cuboid(Vec3::ZERO, Vec3::new(1.0, 0.1, 2.0)),
+            ExitSurface::None,
+            ExitSurface::Mesh,
+            ExitSurface::Auto,
+        ] {
+            assert_eq!(good.sanitized(), (good, None));
+        }
     }
 
     /// Inside a sphere every exit after the first carries at most 4/27 of the pixel's light,

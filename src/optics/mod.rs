@@ -244,7 +244,8 @@ pub struct SurfaceOptics {
     pub internal_bounces: u32,
     /// The environment's mean radiance over all directions: what light still inside a mesh
     /// after the last bounce sees as it leaves ([`exit::InnerPath::environment_mean`]). The
-    /// shader reads it from its probe cubemap's coarsest mip level; zero from
+    /// shader reads it from the environment cubemap's coarsest mip level, the mean of its six
+    /// faces there (a probe's holds the mean of all six in each); zero from
     /// [`RefractiveMaterial::optics`](crate::RefractiveMaterial::optics), which knows no
     /// environment.
     pub environment_mean: Vec3,

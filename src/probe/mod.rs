@@ -57,7 +57,7 @@ pub use baked::{BakedCubemap, check_cubemap};
 pub use clustering::LightClustering;
 pub use update::{
     BOUNCE_SHARE, CaptureBudget, DEMAND_GAIN, EDGE_MARGIN, ProbeReady, ProbeSampler, ProbeSchedule,
-    ProbeStats, ProbeUpdate, RecaptureProbes,
+    ProbeStats, ProbeUpdate, RecaptureProbes, WholeCubemapRead,
 };
 
 /// Camera order of every capture view: far below any user camera, so that captures render

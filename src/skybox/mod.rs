@@ -32,6 +32,7 @@ use bevy::prelude::*;
 use bevy::render::render_resource::{
     Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
 };
+use bevy::render::renderer::RenderDevice;
 
 use half::f16;
 
@@ -175,13 +176,21 @@ fn cube_image(faces: &[Vec3], size: u32) -> Image {
     image
 }
 
-/// Resamples an equirectangular image into a cube image with `face_size`² faces.
+/// The largest face [`equirect_to_cubemap`] makes: an 8192 × 4096 HDRI's own resolution
+/// (the conversion holds about 300 MB at this size, on the CPU).
+pub const MAX_FACE_SIZE: u32 = 2048;
+
+/// Resamples an equirectangular image into a cube image with `face_size`² faces (at most
+/// [`MAX_FACE_SIZE`]).
 ///
 /// Accepts any uncompressed colour format Bevy can read pixel by pixel (the EXR and HDR
 /// loaders give `Rgba32Float`). Errors name what is wrong with the image.
 pub fn equirect_to_cubemap(source: &Image, face_size: u32) -> Result<(Image, ConversionReport), String> {
     if face_size == 0 {
         return Err("face size 0".into());
+    }
+    if face_size > MAX_FACE_SIZE {
+        return Err(format!("face size {face_size} is above {MAX_FACE_SIZE}"));
     }
     let mut report = ConversionReport::default();
     let equirect = Equirect::read(source, &mut report)?;
@@ -206,7 +215,8 @@ pub fn equirect_to_cubemap(source: &Image, face_size: u32) -> Result<(Image, Con
 pub struct EquirectSkybox {
     /// The equirectangular image.
     pub image: Handle<Image>,
-    /// Face size of the generated cubemap, in texels.
+    /// Face size of the generated cubemap, in texels: at least 1, at most [`MAX_FACE_SIZE`]
+    /// and the GPU's largest texture (a size outside is clamped, with a warning).
     pub face_size: u32,
     /// Skybox brightness in cd/m² (Bevy's `Skybox::brightness`); with Bevy's default camera
     /// exposure, 1000 shows the image's values about as they are.
@@ -254,8 +264,17 @@ fn convert_equirect_skyboxes(
     cameras: Query<(Entity, Ref<EquirectSkybox>, Option<&EquirectSkyboxCubemap>, Option<&Skybox>)>,
     mut images: ResMut<Assets<Image>>,
     server: Res<AssetServer>,
+    device: Option<Res<RenderDevice>>,
+    mut events: MessageReader<AssetEvent<Image>>,
     mut failed: Local<Vec<AssetId<Image>>>,
 ) {
+    // A source that failed is tried again once it changes (or its EquirectSkybox does).
+    for event in events.read() {
+        if let AssetEvent::Modified { id } | AssetEvent::LoadedWithDependencies { id } = event {
+            failed.retain(|f| f != id);
+        }
+    }
+    let largest = device.map_or(MAX_FACE_SIZE, |d| d.limits().max_texture_dimension_2d.min(MAX_FACE_SIZE));
     for (entity, sky, converted, skybox) in &cameras {
         let id = sky.image.id();
         let up_to_date = converted.is_some_and(|c| c.source == id) && !sky.is_changed();
@@ -277,9 +296,19 @@ fn convert_equirect_skyboxes(
             }
             continue;
         }
+        if failed.contains(&id) && !sky.is_changed() {
+            continue;
+        }
+        let face_size = sky.face_size.clamp(1, largest);
+        if face_size != sky.face_size && sky.is_changed() {
+            warn!(
+                "EquirectSkybox on {entity}: face_size {} is out of range 1..={largest}; using {face_size}",
+                sky.face_size
+            );
+        }
         // A copy (once per conversion): `images` receives the new cubemaps below.
         let Some(source) = images.get(id).cloned() else { continue };
-        match equirect_to_cubemap(&source, sky.face_size.max(1)) {
+        match equirect_to_cubemap(&source, face_size) {
             Ok((cube, report)) => {
                 if report.clamped_texels > 0 {
                     let path = sky.image.path().map_or_else(|| format!("{id}"), |p| p.to_string());
@@ -288,7 +317,7 @@ fn convert_equirect_skyboxes(
                         report.clamped_texels
                     );
                 }
-                let size = sky.face_size.max(1).next_power_of_two();
+                let size = face_size.next_power_of_two().min(largest);
                 let square = size == cube.texture_descriptor.size.width;
                 let cubemap = images.add(cube);
                 let light = sky.environment_light.map(|intensity| {

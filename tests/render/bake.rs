@@ -41,6 +41,27 @@ fn six_colours(dir: Vec3) -> Vec3 {
     SKY
 }
 
+/// Six boxes around the origin, one per face direction, coloured `AXIS_COLORS`.
+fn six_boxes(r: &mut HeadlessRenderer) {
+    for (face, color) in AXIS_COLORS.iter().enumerate() {
+        let centre = face_direction(face, 0.5, 0.5).normalize() * BOX_DISTANCE;
+        spawn_box(r, centre, 2.0 * BOX_HALF, *color);
+    }
+}
+
+/// Steps until a bake reports (at most 30 frames), and returns the reports.
+fn bake_reports(r: &mut HeadlessRenderer) -> Vec<ProbeBaked> {
+    let mut reports = Vec::new();
+    for _ in 0..30 {
+        r.step(1);
+        reports.extend(r.world_mut().resource_mut::<Messages<ProbeBaked>>().drain());
+        if !reports.is_empty() {
+            break;
+        }
+    }
+    reports
+}
+
 /// A mirror sphere at the origin seen from `EYE`, reflecting `environment` by direction.
 fn predict_mirror(
     camera: &Transform,
@@ -72,21 +93,10 @@ fn baked_cubemap_round_trips() {
     let _ = std::fs::remove_file(&file);
 
     let mut r = renderer_in(&dir);
-    for (face, color) in AXIS_COLORS.iter().enumerate() {
-        let centre = face_direction(face, 0.5, 0.5).normalize() * BOX_DISTANCE;
-        spawn_box(&mut r, centre, 2.0 * BOX_HALF, *color);
-    }
+    six_boxes(&mut r);
     let probe = spawn_mirror(&mut r, BakeProbe { path: file.clone() });
     spawn_camera(&mut r, EYE, Vec3::ZERO);
-    let mut reports = Vec::new();
-    for _ in 0..30 {
-        r.step(1);
-        let mut messages = r.world_mut().resource_mut::<Messages<ProbeBaked>>();
-        reports.extend(messages.drain());
-        if !reports.is_empty() {
-            break;
-        }
-    }
+    let reports = bake_reports(&mut r);
     assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
     assert_eq!(reports[0], ProbeBaked { probe, path: file.clone(), result: Ok(32) });
     assert!(r.world().get::<BakeProbe>(probe).is_none(), "BakeProbe stays after the bake");
@@ -130,6 +140,38 @@ fn baked_cubemap_round_trips() {
     }
     let schedule = r.world().get::<ProbeSchedule>(probe).unwrap();
     assert_eq!(schedule.captures, [0; 6], "a baked probe captured");
+}
+
+/// A bake of an `EveryFrame` probe (the default) writes every face even where nothing on
+/// screen samples it (its mirror is hidden, so the cameras need none of its faces): six
+/// boxes placed around it after its first frames, then a `BakeProbe`, and the file holds the
+/// boxes. Before 2026-12-21 it held what the faces last rendered (the plain sky), and a
+/// probe whose needed faces all render every frame never baked.
+#[test]
+fn a_probe_nothing_on_screen_samples_bakes_the_scene() {
+    let dir = folder("unseen");
+    let file = dir.join("unseen.ktx2");
+    let _ = std::fs::remove_file(&file);
+    let mut r = renderer_in(&dir);
+    let m = mesh(&mut r, sphere(1.0));
+    let mirror = refractive(&mut r, centre_lookup(RefractiveMaterial::mirror()));
+    let probe = ReflectionProbe { resolution: 32, ..default() };
+    let probe = r.world_mut().spawn((m, mirror, probe, Transform::IDENTITY, Visibility::Hidden)).id();
+    spawn_camera(&mut r, EYE, Vec3::ZERO);
+    settle_shaders(&mut r, 10);
+    r.step(3);
+    six_boxes(&mut r);
+    r.world_mut().entity_mut(probe).insert(BakeProbe { path: file.clone() });
+    let reports = bake_reports(&mut r);
+    assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
+    let image = bevy_prism::bake::read_ktx2(&std::fs::read(&file).unwrap()).unwrap();
+    let data = image.data.unwrap();
+    let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
+    for (face, colour) in AXIS_COLORS.iter().enumerate() {
+        let base = (face * 32 * 32 + 16 * 32 + 16) * 4;
+        let texel = Vec3::new(half(base), half(base + 1), half(base + 2));
+        assert!(near(texel, *colour, 0.02), "face {face} baked {texel}, not its box's {colour}");
+    }
 }
 
 /// A missing or corrupt baked file leaves the probe capturing live (the error names the probe

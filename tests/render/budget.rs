@@ -176,17 +176,20 @@ fn once_is_ready_after_its_bounces_and_then_frozen() {
     }
 }
 
+/// A flat 1 × 1 mirror at the origin facing +Z, with its own 16² probe.
+fn flat_mirror(r: &mut HeadlessRenderer) -> Entity {
+    let plane = mesh(r, Plane3d::new(Vec3::Z, Vec2::splat(0.5)));
+    let material = refractive(r, RefractiveMaterial::mirror());
+    let probe = ReflectionProbe { resolution: 16, ..default() };
+    r.world_mut().spawn((plane, material, probe, Transform::IDENTITY)).id()
+}
+
 /// One camera, one flat mirror facing it: the face behind the mirror is sampled by no pixel,
 /// so it is never rendered (it stays black), while the faces in front are.
 #[test]
 fn faces_no_view_samples_are_not_rendered() {
     let mut r = renderer();
-    let plane = mesh(&mut r, Plane3d::new(Vec3::Z, Vec2::splat(0.5)));
-    let material = refractive(&mut r, RefractiveMaterial::mirror());
-    let probe = r
-        .world_mut()
-        .spawn((plane, material, ReflectionProbe { resolution: 16, ..default() }, Transform::IDENTITY))
-        .id();
+    let probe = flat_mirror(&mut r);
     spawn_camera(&mut r, Vec3::new(0.5, 0.3, 4.0), Vec3::ZERO);
     settle_shaders(&mut r, 10);
     r.step(3);
@@ -198,6 +201,60 @@ fn faces_no_view_samples_are_not_rendered() {
     assert!(stats(&r).faces_unseen >= 1);
     assert_eq!(rgb(r.read_probe_face(probe, behind).unwrap().sample_uv(0.5, 0.5)), Vec3::ZERO);
     assert!(near(rgb(r.read_probe_face(probe, front).unwrap().sample_uv(0.5, 0.5)), SKY, 0.02));
+}
+
+/// The flat mirror of the test above with a view that does not say which faces it samples:
+/// an orthographic camera (the demand model knows perspective views only), or a `ProbeLight`
+/// on the probe (filtered from the whole cubemap, whatever the camera sees): then the face
+/// behind the mirror renders too (and shows the sky).
+#[test]
+fn faces_render_where_the_views_do_not_tell() {
+    for case in ["orthographic", "probe light"] {
+        let mut r = renderer();
+        let probe = flat_mirror(&mut r);
+        let eye = Transform::from_xyz(0.5, 0.3, 4.0).looking_at(Vec3::ZERO, Vec3::Y);
+        let projection = match case {
+            "orthographic" => Projection::Orthographic(OrthographicProjection {
+                scaling_mode: bevy::camera::ScalingMode::FixedVertical { viewport_height: 2.0 },
+                ..OrthographicProjection::default_3d()
+            }),
+            _ => {
+                r.world_mut().entity_mut(probe).insert(ProbeLight::default());
+                Projection::Perspective(PerspectiveProjection { fov: FOV, ..default() })
+            }
+        };
+        let camera = r.main_camera();
+        r.world_mut().spawn((camera, projection, eye));
+        settle_shaders(&mut r, 10);
+        r.step(3);
+        let behind = cubemap::face_uv(Vec3::NEG_Z).0;
+        let s = schedule(&r, probe);
+        assert!(s.needed(behind) && s.age[behind] == Some(0), "{case}: the face behind renders: {s:?}");
+        let seen = rgb(r.read_probe_face(probe, behind).unwrap().sample_uv(0.5, 0.5));
+        assert!(near(seen, SKY, 0.02), "{case}: the face behind shows {seen}, not the sky");
+    }
+}
+
+/// A probe whose faces (32² = 1024 texels) are larger than the whole texel budget (256)
+/// renders one face per frame, alone, instead of never (it was black before 2026-12-21).
+#[test]
+fn faces_larger_than_the_texel_budget_render_alone() {
+    let mut r = renderer();
+    r.world_mut().insert_resource(CaptureBudget { texels_per_frame: 256, ..default() });
+    let probe = mirror_ring(&mut r, 1, 32)[0];
+    spawn_camera(&mut r, Vec3::new(0.0, 1.0, 4.0), Vec3::new(1.5, 0.0, 0.0));
+    settle_shaders(&mut r, 10);
+    let mut faces_rendered = 0;
+    for _ in 0..12 {
+        r.step(1);
+        let rendering = schedule(&r, probe).rendering.iter().filter(|&&f| f).count();
+        assert!(rendering <= 1, "{rendering} faces in one frame");
+        assert!(active_face_cameras(&mut r) <= 1);
+        faces_rendered += rendering;
+    }
+    let s = schedule(&r, probe);
+    assert!(faces_rendered >= 6, "{faces_rendered} faces rendered in 12 frames: {s:?}");
+    assert!(s.captures.iter().all(|&c| c >= 1), "every face rendered: {s:?}");
 }
 
 /// Facing mirrors under a budget of 3 faces (fewer than they need): the faces taken each

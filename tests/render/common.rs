@@ -18,6 +18,30 @@ pub const AXIS_COLORS: [Vec3; 6] = [
     Vec3::new(0.5, 0.0, 1.0),
 ];
 
+/// A cube image (`cubemap::FORMAT`, `size`² faces, no mips) whose faces, in lookup order
+/// (+X, −X, +Y, −Y, +Z, −Z), are each one colour of `colours`.
+pub fn solid_cube(colours: &[Vec3; 6], size: u32) -> Image {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::render::render_resource::{
+        Extent3d, TextureDimension, TextureViewDescriptor, TextureViewDimension,
+    };
+    let data: Vec<u8> = colours
+        .iter()
+        .flat_map(|c| (0..size * size).flat_map(move |_| [c.x, c.y, c.z, 1.0]))
+        .flat_map(|v| half::f16::from_f32(v).to_le_bytes())
+        .collect();
+    let mut cube = Image::new(
+        Extent3d { width: size, height: size, depth_or_array_layers: 6 },
+        TextureDimension::D2,
+        data,
+        bevy_prism::cubemap::FORMAT,
+        RenderAssetUsages::default(),
+    );
+    cube.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    cube
+}
+
 /// Side of the main view in the tests, in pixels.
 pub const VIEW: u32 = 96;
 

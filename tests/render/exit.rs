@@ -388,12 +388,23 @@ fn light_trapped_in_a_mesh_leaves_as_the_environment_mean() {
     let dropped = material.optics();
     let through = predict(&wall, &interior, entry, &with_mean, &camera, Vec3::ZERO);
     let without = predict(&wall, &interior, entry, &dropped, &camera, Vec3::ZERO);
-    // The pixels where the trapped light shows (it changes the prediction by over 0.15).
+    assert_trapped_light_matches(&view, &through, &without, mean);
+}
+
+/// On the pixels where the light trapped inside shows (`through` and `without`, the
+/// predictions with and without it, differ by over 0.15), at most one in twenty rendered
+/// pixels lies off `through`'s 1-pixel envelope by more than 0.1.
+fn assert_trapped_light_matches(
+    view: &LinearImage,
+    through: &impl Fn(u32, u32) -> Option<Vec3>,
+    without: &impl Fn(u32, u32) -> Option<Vec3>,
+    mean: Vec3,
+) {
     let (mut n, mut wrong) = (0, 0);
     for y in 1..VIEW - 1 {
         for x in 1..VIEW - 1 {
             let (Some((lo, hi)), Some(a), Some(b)) =
-                (envelope_within(&through, x, y, 1), through(x, y), without(x, y))
+                (envelope_within(through, x, y, 1), through(x, y), without(x, y))
             else {
                 continue;
             };
@@ -410,6 +421,47 @@ fn light_trapped_in_a_mesh_leaves_as_the_environment_mean() {
         wrong * 20 <= n,
         "{wrong} of the {n} pixels with trapped light off the environment's mean {mean}"
     );
+}
+
+/// The same cube with a cubemap of your own as its `environment` (no probe; one colour per
+/// face, no mips): the trapped light leaves as the mean of all six faces, not as the +X face's
+/// colour (what one texel of the coarsest level gave before 2026-12-21).
+#[test]
+fn light_trapped_in_a_mesh_sees_the_mean_of_a_cubemap_of_your_own() {
+    let half = Vec3::splat(0.35);
+    let rotation = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.5);
+    let mut r = renderer();
+    let cube = r.world_mut().resource_mut::<Assets<Image>>().add(solid_cube(&AXIS_COLORS, 16));
+    let material =
+        RefractiveMaterial { internal_bounces: 0, environment: Some(cube), ..glass(2.42, ExitSurface::Mesh) };
+    let m = mesh(&mut r, Cuboid::from_size(half * 2.0));
+    let mat = refractive(&mut r, material.clone());
+    r.world_mut().spawn((m, mat, Transform::from_rotation(rotation)));
+    let camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, 2.5), Vec3::ZERO);
+    warm_up(&mut r);
+    r.step(3);
+    let view = r.read_main_view().unwrap();
+    assert_eq!(bad_texels(&view), (0, 0));
+
+    let mean = AXIS_COLORS.iter().sum::<Vec3>() / 6.0;
+    assert!((AXIS_COLORS[0] - mean).max_element() > 0.3, "the +X face must differ from the mean");
+    let environment = |_: Vec3, d: Vec3, _: f32| AXIS_COLORS[bevy_prism::cubemap::face_uv(d).0];
+    let interior = AsMesh(BoxInterior { centre: Vec3::ZERO, rotation, half });
+    let interior: &dyn Interior = &interior;
+    let entry = box_entry(rotation, half);
+    let predict_with = |optics: bevy_prism::optics::SurfaceOptics| {
+        move |x: u32, y: u32| {
+            let dir = pixel_ray(&camera, x, y, VIEW);
+            entry(camera.translation, dir).map(|(t, normal)| {
+                let p = camera.translation + dir * t;
+                optics.shade_through(p, dir, normal, t, Some(interior), &environment)
+            })
+        }
+    };
+    let through =
+        predict_with(bevy_prism::optics::SurfaceOptics { environment_mean: mean, ..material.optics() });
+    let without = predict_with(material.optics());
+    assert_trapped_light_matches(&view, &through, &without, mean);
 }
 
 /// Where exits are fragile: IOR 1 is invisible through both surfaces (the wall exactly), the

@@ -363,10 +363,6 @@ fn render_under_sky(
 /// finds them.
 #[test]
 fn escaping_rays_show_the_sky_exactly() {
-    use bevy::asset::RenderAssetUsages;
-    use bevy::render::render_resource::{
-        Extent3d, TextureDimension, TextureViewDescriptor, TextureViewDimension,
-    };
     // A sky of one colour per face (lookup faces +X, −X, +Y, −Y, +Z, −Z).
     let colours = [
         Vec3::new(0.9, 0.3, 0.3),
@@ -376,21 +372,7 @@ fn escaping_rays_show_the_sky_exactly() {
         Vec3::new(0.3, 0.9, 0.9),
         Vec3::new(0.9, 0.3, 0.9),
     ];
-    let n = 8u32;
-    let data: Vec<u8> = colours
-        .iter()
-        .flat_map(|c| (0..n * n).flat_map(move |_| [c.x, c.y, c.z, 1.0]))
-        .flat_map(|v| half::f16::from_f32(v).to_le_bytes())
-        .collect();
-    let mut sky = Image::new(
-        Extent3d { width: n, height: n, depth_or_array_layers: 6 },
-        TextureDimension::D2,
-        data,
-        cubemap::FORMAT,
-        RenderAssetUsages::default(),
-    );
-    sky.texture_view_descriptor =
-        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    let sky = solid_cube(&colours, 8);
     let mut r = renderer();
     let sky = r.world_mut().resource_mut::<Assets<Image>>().add(sky);
     // A mirror sphere with a dark box close beside it.

@@ -224,6 +224,14 @@ fn bad_material_values_are_clamped() {
         (RefractiveMaterial { abbe: 0.0, ..default() }, "abbe 0"),
         (RefractiveMaterial { tint: Color::linear_rgb(f32::NAN, 0.0, 0.0), ..default() }, "tint"),
         (RefractiveMaterial { reflectance: 2.0, ..default() }, "reflectance 2"),
+        (
+            RefractiveMaterial {
+                exit: bevy_prism::optics::ExitSurface::Sphere { centre: Vec3::ZERO, radius: f32::NAN },
+                attenuation_distance: 0.5,
+                ..default()
+            },
+            "has no finite inside",
+        ),
     ];
     for (material, message) in &cases {
         let (clean, problems) = material.sanitized();
@@ -279,4 +287,172 @@ fn facing_refractive_probes_stay_bounded() {
         .map(|(a, b)| (*a - *b).abs().max_element())
         .fold(0.0, f32::max);
     assert!(drift < 0.01, "still changing after 300 frames: {drift}");
+}
+
+/// Images of your own that are not cube textures as a material's `environment` (an
+/// equirectangular image passed as it is, six layers without a cube view) and a file that does
+/// not exist: the app keeps running (a wgpu validation error would quit it), the box beside
+/// shows its colour and the three glass balls render black; the six layers given a cube view
+/// afterwards are put back, and that ball then shows the cubemap's one colour (reflected and
+/// transmitted light together: a uniform environment seen through clear glass).
+#[test]
+fn environments_that_are_not_cubemaps_are_set_aside() {
+    use bevy::render::render_resource::{TextureViewDescriptor, TextureViewDimension};
+    let colour = Vec3::new(0.6, 0.3, 0.1);
+    let mut r = renderer();
+    let mut flat = solid_cube(&[colour; 6], 8);
+    let size = bevy::render::render_resource::Extent3d { width: 8, height: 48, depth_or_array_layers: 1 };
+    flat.reinterpret_size(size).unwrap();
+    flat.texture_view_descriptor = None;
+    let mut layers = solid_cube(&[colour; 6], 8);
+    layers.texture_view_descriptor = None;
+    let (flat, layers) = {
+        let mut images = r.world_mut().resource_mut::<Assets<Image>>();
+        (images.add(flat), images.add(layers))
+    };
+    let missing = r.world().resource::<AssetServer>().load::<Image>("no/such/cube.exr");
+    let eye = Vec3::new(0.0, 0.0, 5.0);
+    let centres = [Vec3::new(-1.2, 0.0, 0.0), Vec3::ZERO, Vec3::new(1.2, 0.0, 0.0)];
+    for (centre, environment) in centres.iter().zip([flat, layers.clone(), missing]) {
+        let material = RefractiveMaterial { environment: Some(environment), ..RefractiveMaterial::glass() };
+        let m = mesh(&mut r, sphere(0.4));
+        let mat = refractive(&mut r, material);
+        r.world_mut().spawn((m, mat, Transform::from_translation(*centre)));
+    }
+    let (box_centre, box_colour) = (Vec3::new(0.0, 1.1, 0.0), Vec3::new(0.2, 0.7, 0.3));
+    spawn_box(&mut r, box_centre, 0.5, box_colour);
+    let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+    // The mean colour of the pixels whose rays pass within `radius` of `centre`.
+    let seen = |view: &LinearImage, centre: Vec3, radius: f32| {
+        let pixels: Vec<Vec3> = (0..VIEW * VIEW)
+            .filter(|i| {
+                hit_sphere(eye, pixel_ray(&camera, i % VIEW, i / VIEW, VIEW), centre, radius).is_some()
+            })
+            .map(|i| rgb(view.get(i % VIEW, i / VIEW)))
+            .collect();
+        assert!(pixels.len() >= 4, "only {} pixels near {centre}", pixels.len());
+        pixels.iter().sum::<Vec3>() / pixels.len() as f32
+    };
+
+    let view = settle_any(&mut r, "environments_set_aside");
+    assert!(near(seen(&view, box_centre, 0.15), box_colour, 0.02), "the box beside");
+    for centre in centres {
+        let ball = seen(&view, centre, 0.2);
+        assert!(ball.max_element() < 0.02, "ball at {centre} shows {ball} without its environment");
+    }
+
+    r.world_mut().resource_mut::<Assets<Image>>().get_mut(&layers).unwrap().texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    let view = settle_any(&mut r, "environment_put_back");
+    let ball = seen(&view, centres[1], 0.2);
+    assert!(near(ball, colour, 0.03), "the ball with its cube view back shows {ball}, not {colour}");
+    assert!(seen(&view, centres[0], 0.2).max_element() < 0.02, "the flat image stays set aside");
+}
+
+/// Meshes whose data Bevy keeps on the GPU only (`RenderAssetUsages::RENDER_WORLD`): a glass
+/// torus that asks for its mesh exit map (built a frame after the mesh left the main world;
+/// on a layer no camera sees) and a glass ball spawned with such a mesh after it was
+/// extracted (`Auto` cannot read its vertices) both refract at one interface, with an error,
+/// instead of panicking as reading their vertices did before 2026-12-21; the ball shows what
+/// one interface predicts.
+#[test]
+fn meshes_kept_on_the_gpu_only_refract_at_one_interface() {
+    use bevy::camera::visibility::RenderLayers;
+    use bevy_prism::optics::ExitSurface;
+    let gpu_only = |mut m: Mesh| {
+        m.asset_usage = RenderAssetUsages::RENDER_WORLD;
+        m
+    };
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let mut r = renderer();
+    backdrop.spawn(&mut r);
+    let glass = centre_lookup(RefractiveMaterial { abbe: f32::INFINITY, ..RefractiveMaterial::glass() });
+    let torus_mesh = mesh(&mut r, gpu_only(Torus::new(0.2, 0.4).mesh().build()));
+    let torus_material = refractive(&mut r, RefractiveMaterial { exit: ExitSurface::Mesh, ..glass.clone() });
+    let torus =
+        r.world_mut().spawn((torus_mesh, torus_material, RenderLayers::layer(1), Transform::IDENTITY)).id();
+    let ball_mesh = mesh(&mut r, gpu_only(sphere(0.5)));
+    r.step(3);
+    let ball_material = refractive(&mut r, glass.clone());
+    let probe = ReflectionProbe { resolution: 64, ..default() };
+    let ball = r.world_mut().spawn((ball_mesh, ball_material, probe, Transform::IDENTITY)).id();
+    let camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO);
+    let view = settle(&mut r, "gpu_only_meshes");
+    let exit_of = |r: &HeadlessRenderer, e: Entity| {
+        let handle = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(e).unwrap();
+        r.world().resource::<Assets<RefractiveMaterial>>().get(handle).unwrap().exit_resolved
+    };
+    assert_eq!(exit_of(&r, torus), ExitSurface::None);
+    assert_eq!(exit_of(&r, ball), ExitSurface::None);
+    let optics = glass.optics();
+    assert_matches(&view, predict_sphere_single(&backdrop, &optics, &camera, Vec3::ZERO, 0.5), 0.03, 1.0);
+}
+
+/// A material whose probe is despawned lets go of what the probe bound (its cubemap, sky and
+/// probe-table slot: kept, they held the dead probe's cubemap alive and pointed at a row the
+/// next probe takes), also once a new probe has taken that row; the scene goes on rendering.
+#[test]
+fn a_material_lets_go_of_a_despawned_probe() {
+    let mut r = renderer();
+    Backdrop::quadrants(6.0, 20.0).spawn(&mut r);
+    let probe =
+        r.world_mut().spawn((ReflectionProbe { resolution: 16, ..default() }, Transform::IDENTITY)).id();
+    let m = mesh(&mut r, sphere(0.5));
+    let mat = refractive(&mut r, RefractiveMaterial::glass());
+    let ball = r.world_mut().spawn((m, mat, UseProbe(probe), Transform::IDENTITY)).id();
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO);
+    let material = |r: &HeadlessRenderer| {
+        let handle = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(ball).unwrap();
+        let m = r.world().resource::<Assets<RefractiveMaterial>>().get(handle).unwrap();
+        (m.environment.clone(), m.sky.clone(), m.probe_slot)
+    };
+    settle(&mut r, "probe_bound");
+    assert!(material(&r).0.is_some() && material(&r).2.is_some(), "bound to its probe");
+    r.world_mut().despawn(probe);
+    r.step(2);
+    assert_eq!(material(&r), (None, None, None), "the despawned probe's binding stays");
+    let other = r
+        .world_mut()
+        .spawn((ReflectionProbe { resolution: 16, ..default() }, Transform::from_xyz(2.0, 0.0, 0.0)))
+        .id();
+    let view = settle_any(&mut r, "probe_gone");
+    assert_eq!(material(&r), (None, None, None), "bound to {other}, which it does not use");
+    assert_eq!(view.non_finite_count(), 0);
+}
+
+/// A scene camera's skybox that is not a cube texture (a 2D image; Bevy's skybox warns and
+/// draws none) is never bound as the probes' sky: nothing quits, the box beside shows its
+/// colour, and the glass ball's escaping rays show the clear colour (sky) it captured.
+#[test]
+fn a_flat_skybox_is_not_bound_as_a_probe_sky() {
+    use bevy::core_pipeline::Skybox;
+    let mut flat = solid_cube(&[Vec3::new(0.6, 0.3, 0.1); 6], 8);
+    let size = bevy::render::render_resource::Extent3d { width: 8, height: 48, depth_or_array_layers: 1 };
+    flat.reinterpret_size(size).unwrap();
+    flat.texture_view_descriptor = None;
+    let mut r = renderer();
+    let flat = r.world_mut().resource_mut::<Assets<Image>>().add(flat);
+    let (box_centre, box_colour) = (Vec3::new(0.0, 1.1, 0.0), Vec3::new(0.2, 0.7, 0.3));
+    spawn_box(&mut r, box_centre, 0.5, box_colour);
+    let material = centre_lookup(RefractiveMaterial { abbe: f32::INFINITY, ..RefractiveMaterial::glass() });
+    spawn_refractive_sphere(&mut r, Vec3::ZERO, 0.4, material, 16);
+    let eye = Vec3::new(0.0, 0.0, 5.0);
+    let camera = Transform::from_translation(eye).looking_at(Vec3::ZERO, Vec3::Y);
+    let projection = Projection::Perspective(PerspectiveProjection { fov: FOV, ..default() });
+    let skybox = Skybox { image: Some(flat), brightness: 1000.0, ..default() };
+    let bundle = r.main_camera();
+    r.world_mut().spawn((bundle, projection, camera, skybox));
+    let view = settle_any(&mut r, "flat_skybox");
+    let at = |centre: Vec3, radius: f32| {
+        let pixels: Vec<Vec3> = (0..VIEW * VIEW)
+            .filter(|i| {
+                hit_sphere(eye, pixel_ray(&camera, i % VIEW, i / VIEW, VIEW), centre, radius).is_some()
+            })
+            .map(|i| rgb(view.get(i % VIEW, i / VIEW)))
+            .collect();
+        pixels.iter().sum::<Vec3>() / pixels.len().max(1) as f32
+    };
+    assert!(near(at(box_centre, 0.15), box_colour, 0.02), "the box beside shows {}", at(box_centre, 0.15));
+    // Straight through the ball's centre: the sky behind it (the box is above).
+    assert!(near(at(Vec3::ZERO, 0.1), SKY, 0.05), "the ball's centre shows {}", at(Vec3::ZERO, 0.1));
 }

@@ -81,11 +81,14 @@ pub(super) type Patches = Vec<Patch>;
 /// carry a quarter of its area each, so a large triangle spreads over its extent); `None`
 /// without triangle positions.
 pub(super) fn mesh_patches(mesh: &Mesh) -> Option<Patches> {
-    let Some(VertexAttributeValues::Float32x3(positions)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else {
+    // A mesh whose data is on the GPU only (`RenderAssetUsages::RENDER_WORLD`) has none here.
+    let Ok(Some(VertexAttributeValues::Float32x3(positions))) =
+        mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION)
+    else {
         return None;
     };
     let p = |i: usize| positions.get(i).map(|p| Vec3::from(*p));
-    let indices: Vec<usize> = match mesh.indices() {
+    let indices: Vec<usize> = match mesh.try_indices_option().ok()? {
         Some(Indices::U16(i)) => i.iter().map(|&i| i as usize).collect(),
         Some(Indices::U32(i)) => i.iter().map(|&i| i as usize).collect(),
         None => (0..positions.len()).collect(),

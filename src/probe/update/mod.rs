@@ -6,7 +6,10 @@
 //!   frame, after a change, until converged once, never);
 //! - a face only counts if something samples it (`demand`: the screen area of the objects
 //!   that sample the probe, per face by the directions their pixels look up, through the
-//!   cameras and through other probes' captures); a face no view samples is not rendered;
+//!   cameras and through other probes' captures); a face no view samples is not rendered.
+//!   Every face counts for a probe no sampler names, for one a [`WholeCubemapRead`] names (a
+//!   light filtered from it, a bake), and for all probes while a camera the model does not
+//!   know (orthographic, custom) is active;
 //! - the [`CaptureBudget`] caps faces and texels per frame; the due faces with the highest
 //!   priority (lateness times demand, `schedule`) render, and no face starves;
 //! - a probe with [`AutoResolution`](super::AutoResolution) gets the face size its samplers'
@@ -88,7 +91,8 @@ pub struct CaptureBudget {
     /// one probe keeps it at full rate, more probes share the six faces by priority).
     pub faces_per_frame: u32,
     /// Texels (face resolution squared, summed) rendered per frame at most (default
-    /// 6 · 512²: one 512² probe every frame).
+    /// 6 · 512²: one 512² probe every frame). A face larger than this renders alone, one
+    /// face in a frame when its turn comes (a 2048² probe under the default budget).
     pub texels_per_frame: u64,
     /// Frames a change keeps [`ProbeUpdate::OnChange`] probes that see other probes capturing
     /// (one level of reflections of reflections builds per frame), and the captures per face
@@ -150,6 +154,12 @@ impl ProbeSchedule {
         (0..6).all(|f| !self.needed(f) || self.age[f].is_some_and(|a| a >= 1))
     }
 
+    /// Whether every needed face has been captured, in an earlier frame or in this one (a
+    /// readback requested now sees this frame's captures: it runs after them).
+    pub fn captured(&self) -> bool {
+        (0..6).all(|f| !self.needed(f) || self.age[f].is_some())
+    }
+
     /// The largest age among the faces that are needed (`None` if one never rendered).
     pub fn staleness(&self) -> Option<u32> {
         (0..6).filter(|&f| self.needed(f)).try_fold(0, |worst, f| self.age[f].map(|a| worst.max(a)))
@@ -175,6 +185,13 @@ pub struct ProbeStats {
     pub texture_bytes: u64,
 }
 
+/// Says that every face of the probe `0`'s cubemap is read this frame, whatever the cameras
+/// see of the objects that sample it (a light filtered from the whole cubemap, a bake that
+/// writes it to a file): its faces then count as sampled, as a probe's that no
+/// [`ProbeSampler`] names. Write it before [`ProbeSystems::Update`].
+#[derive(Message, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WholeCubemapRead(pub Entity);
+
 pub(super) fn plugin(app: &mut App) {
     app.init_resource::<ProbeStats>()
         .init_resource::<CaptureBudget>()
@@ -184,6 +201,7 @@ pub(super) fn plugin(app: &mut App) {
         .register_type::<ProbeSampler>()
         .add_message::<ProbeReady>()
         .add_message::<RecaptureProbes>()
+        .add_message::<WholeCubemapRead>()
         .add_systems(
             PostUpdate,
             ((super::baked::bind_baked, update_faces).chain(), resolution::choose_resolutions)
@@ -271,6 +289,7 @@ fn update_faces(
     meshes: Res<Assets<Mesh>>,
     mut mesh_patches: Local<HashMap<AssetId<Mesh>, demand::Patches>>,
     mut inputs: changes::ChangeInputs,
+    mut whole: MessageReader<WholeCubemapRead>,
     budget: Res<CaptureBudget>,
     mut ready: MessageWriter<ProbeReady>,
     mut stats: ResMut<ProbeStats>,
@@ -320,6 +339,14 @@ fn update_faces(
         })
         .collect();
     let demand = demand::face_demand(&cameras, &objects, &places);
+    // The demand model knows perspective views only: with an orthographic (or custom) camera
+    // active, nothing is known about which faces are sampled, so every face is.
+    if views.iter().any(|(c, _, p)| c.is_active && !matches!(p, Projection::Perspective(_))) {
+        sampled.clear();
+    }
+    for WholeCubemapRead(probe) in whole.read() {
+        sampled.remove(probe);
+    }
 
     // Changes, carried to the probes that see the objects of a changed probe.
     let sees = |viewer: Entity, probe: Entity| {

@@ -126,8 +126,8 @@ pub(super) fn choose_resolutions(
     if probes.is_empty() {
         return;
     }
-    // A face larger than the texel budget would never render (0 means no limit, as in the
-    // scheduler).
+    // An automatic size stays within the texel budget (a larger face would render alone in
+    // its frame; 0 means no limit, as in the scheduler).
     let texels = if budget.texels_per_frame == 0 { u64::MAX } else { budget.texels_per_frame };
     let fits = (1u32..=15).rev().map(|k| 1u32 << k).find(|&n| (n as u64).pow(2) <= texels).unwrap_or(1);
     let views: Vec<View> = views

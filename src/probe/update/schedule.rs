@@ -44,7 +44,8 @@ impl Due {
 }
 
 /// The faces to render: indices into `due`, by falling priority, while `faces` and `texels`
-/// hold. Ties go to the lower index, so the pick is deterministic.
+/// hold. Ties go to the lower index, so the pick is deterministic. A face larger than the
+/// whole texel budget renders alone, when it comes first: it would never render otherwise.
 pub(super) fn pick(due: &[Due], faces: u32, texels: u64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..due.len()).collect();
     order.sort_by(|&a, &b| due[b].priority().total_cmp(&due[a].priority()).then(a.cmp(&b)));
@@ -55,6 +56,10 @@ pub(super) fn pick(due: &[Due], faces: u32, texels: u64) -> Vec<usize> {
             break;
         }
         if due[i].texels > left_texels {
+            if picked.is_empty() && due[i].texels > texels {
+                picked.push(i);
+                break;
+            }
             // A smaller face further down may still fit.
             continue;
         }
@@ -148,5 +153,35 @@ mod tests {
         assert_eq!(pick(&due, 6, 10_000), vec![0, 2]);
         assert_eq!(pick(&due, 1, u64::MAX), vec![0]);
         assert!(pick(&due, 0, u64::MAX).is_empty());
+    }
+
+    /// A face larger than the whole texel budget (a 2048² probe under the default 6 · 512²)
+    /// renders alone when it comes first, and waits while others come before it: it neither
+    /// starves nor shares a frame.
+    #[test]
+    fn a_face_larger_than_the_budget_renders_alone() {
+        let big = Due { age: Some(5), period: 1, demand: 0.0, texels: 2048 * 2048 };
+        let small = Due { age: Some(1), period: 1, demand: 0.0, texels: 64 * 64 };
+        let budget = 6 * 512 * 512;
+        assert_eq!(pick(&[small, big, small], 6, budget), vec![1]);
+        let older_small = Due { age: Some(9), ..small };
+        assert_eq!(pick(&[older_small, big, small], 6, budget), vec![0, 2]);
+        let mut ages = [Some(0u32); 7];
+        let mut big_renders = 0;
+        for _ in 0..70 {
+            for a in ages.iter_mut() {
+                *a = a.map(|a| a + 1);
+            }
+            let due: Vec<Due> = ages
+                .iter()
+                .enumerate()
+                .map(|(i, &age)| Due { age, ..if i == 0 { big } else { small } })
+                .collect();
+            for i in pick(&due, 6, budget) {
+                big_renders += (i == 0) as u32;
+                ages[i] = Some(0);
+            }
+        }
+        assert!(big_renders >= 10, "the big face rendered {big_renders} times in 70 frames");
     }
 }
