@@ -1,9 +1,11 @@
 //! Baking probes: a probe's converged cubemap written to a KTX2 file that Bevy's loader reads
 //! back (the `ktx2` feature, which this crate enables).
 //!
-//! Put [`BakeProbe`] on a probe: once every face it needs has been captured (for a
-//! [`ProbeUpdate::Once`] probe, once it has converged and sent
-//! [`ProbeReady`](crate::ProbeReady)), its cubemap is read back from the GPU and written as an
+//! Put [`BakeProbe`] on a probe: every face counts as needed while the bake waits, and once
+//! the cubemap holds what the probe sees now (each face rendered since the bake was asked
+//! for; for a [`ProbeUpdate::Once`] probe, once it has converged and sent
+//! [`ProbeReady`](crate::ProbeReady); for a converged `OnChange` or a `Paused` one, each face
+//! captured), its cubemap is read back from the GPU and written as an
 //! uncompressed `Rgba16Float` cube ([`ktx2_cubemap`]): RGB the captured radiance (times the
 //! capture exposure), alpha the distance map, texel for texel what the live probe holds. A
 //! [`ProbeBaked`] message reports the file, or why it could not be written; the component is
@@ -18,7 +20,8 @@ use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 
 use crate::probe::{
-    BakedState, ProbeCubemap, ProbeSchedule, ProbeSystems, ProbeUpdate, ReflectionProbe, WholeCubemapRead,
+    BakedState, ProbeCapture, ProbeCubemap, ProbeSchedule, ProbeSystems, ProbeUpdate, ReflectionProbe,
+    WholeCubemapRead,
 };
 
 /// On a [`ReflectionProbe`]: write its cubemap to `path` as KTX2 once it is captured (see the
@@ -85,25 +88,58 @@ fn read_whole_cubemaps(
     whole.write_batch(probes.iter().map(WholeCubemapRead));
 }
 
-/// Starts a readback of every [`BakeProbe`]'s cubemap whose needed faces were all captured in
-/// an earlier frame (and, for `Once` probes, that converged).
+/// Faces of a [`BakeProbe`]'s probe rendered since the bake was asked for.
+#[derive(Component, Default)]
+struct RenderedSince([bool; 6]);
+
+/// Starts a readback of every [`BakeProbe`]'s cubemap once it holds what the probe sees now:
+/// a probe that renders (`EveryFrame`, `Interval`) once each face has rendered since the bake
+/// was asked for (whatever the budget spreads over frames: every face is needed while a bake
+/// waits), a converged one (`Once` when ready, `OnChange` with nothing owed, `Paused`) once
+/// each face was captured, and not while a new cubemap (a new size) waits to be bound.
 #[allow(clippy::type_complexity)]
 fn start_bakes(
     mut commands: Commands,
-    probes: Query<
-        (Entity, &BakeProbe, &ReflectionProbe, &ProbeCubemap, &ProbeSchedule, Option<&BakedState>),
+    mut probes: Query<
+        (
+            Entity,
+            &BakeProbe,
+            &ReflectionProbe,
+            &ProbeCubemap,
+            &ProbeSchedule,
+            Option<&ProbeCapture>,
+            Option<&BakedState>,
+            Option<&mut RenderedSince>,
+        ),
         Without<Baking>,
     >,
 ) {
-    for (entity, bake, probe, cube, schedule, baked) in &probes {
+    for (entity, bake, probe, cube, schedule, capture, baked, since) in &mut probes {
         // A probe bound to a baked file holds it as it is; a live one must be captured.
         let bound = matches!(baked, Some(BakedState::Bound(id)) if *id == cube.image.id());
-        // A probe whose faces render every frame is never "captured before" this frame.
-        let captured = schedule.captured();
-        let converged = probe.update != ProbeUpdate::Once || schedule.ready;
-        if !(bound || captured && converged) {
+        let current = capture.is_some_and(|c| c.cube == cube.image);
+        let Some(mut since) = since else {
+            commands.entity(entity).insert(RenderedSince::default());
+            continue;
+        };
+        if !current {
+            since.0 = [false; 6];
+        }
+        for (rendered, now) in since.0.iter_mut().zip(schedule.rendering) {
+            *rendered |= now;
+        }
+        let fresh = match probe.update {
+            ProbeUpdate::EveryFrame | ProbeUpdate::Interval(_) => {
+                (0..6).all(|f| !schedule.needed(f) || since.0[f])
+            }
+            ProbeUpdate::Once => schedule.ready && schedule.captured(),
+            ProbeUpdate::OnChange => schedule.captured() && schedule.pending.iter().all(|&p| p == 0),
+            ProbeUpdate::Paused => schedule.captured(),
+        };
+        if !(bound || current && fresh) {
             continue;
         }
+        commands.entity(entity).remove::<RenderedSince>();
         let job = BakeJob { probe: entity, path: bake.path.clone(), size: cube.resolution };
         commands.spawn((Readback::texture(cube.image.clone()), job)).observe(finish_bake);
         commands.entity(entity).insert(Baking);

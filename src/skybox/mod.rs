@@ -176,9 +176,9 @@ fn cube_image(faces: &[Vec3], size: u32) -> Image {
     image
 }
 
-/// The largest face [`equirect_to_cubemap`] makes: an 8192 × 4096 HDRI's own resolution
-/// (the conversion holds about 300 MB at this size, on the CPU).
-pub const MAX_FACE_SIZE: u32 = 2048;
+/// The largest face [`equirect_to_cubemap`] makes: a 16384 × 8192 HDRI's own resolution (the
+/// conversion holds about 3.5 GB at this size on the CPU, a quarter of that at 2048).
+pub const MAX_FACE_SIZE: u32 = 4096;
 
 /// Resamples an equirectangular image into a cube image with `face_size`² faces (at most
 /// [`MAX_FACE_SIZE`]).

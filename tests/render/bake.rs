@@ -145,32 +145,41 @@ fn baked_cubemap_round_trips() {
 /// A bake of an `EveryFrame` probe (the default) writes every face even where nothing on
 /// screen samples it (its mirror is hidden, so the cameras need none of its faces): six
 /// boxes placed around it after its first frames, then a `BakeProbe`, and the file holds the
-/// boxes. Before 2026-12-21 it held what the faces last rendered (the plain sky), and a
-/// probe whose needed faces all render every frame never baked.
+/// boxes. The same under a budget of 2 faces per frame with the probe's size changed to 16²
+/// in the same frame: the bake waits for the new cubemap and for every face to render. Before
+/// 2026-12-21 the file held what the faces last rendered (the plain sky), and a probe whose
+/// needed faces all render every frame never baked.
 #[test]
 fn a_probe_nothing_on_screen_samples_bakes_the_scene() {
-    let dir = folder("unseen");
-    let file = dir.join("unseen.ktx2");
-    let _ = std::fs::remove_file(&file);
-    let mut r = renderer_in(&dir);
-    let m = mesh(&mut r, sphere(1.0));
-    let mirror = refractive(&mut r, centre_lookup(RefractiveMaterial::mirror()));
-    let probe = ReflectionProbe { resolution: 32, ..default() };
-    let probe = r.world_mut().spawn((m, mirror, probe, Transform::IDENTITY, Visibility::Hidden)).id();
-    spawn_camera(&mut r, EYE, Vec3::ZERO);
-    settle_shaders(&mut r, 10);
-    r.step(3);
-    six_boxes(&mut r);
-    r.world_mut().entity_mut(probe).insert(BakeProbe { path: file.clone() });
-    let reports = bake_reports(&mut r);
-    assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
-    let image = bevy_prism::bake::read_ktx2(&std::fs::read(&file).unwrap()).unwrap();
-    let data = image.data.unwrap();
-    let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
-    for (face, colour) in AXIS_COLORS.iter().enumerate() {
-        let base = (face * 32 * 32 + 16 * 32 + 16) * 4;
-        let texel = Vec3::new(half(base), half(base + 1), half(base + 2));
-        assert!(near(texel, *colour, 0.02), "face {face} baked {texel}, not its box's {colour}");
+    for (faces_per_frame, size) in [(6, 32), (2, 16)] {
+        let dir = folder("unseen");
+        let file = dir.join(format!("unseen-{size}.ktx2"));
+        let _ = std::fs::remove_file(&file);
+        let mut r = renderer_in(&dir);
+        r.world_mut().insert_resource(CaptureBudget { faces_per_frame, ..default() });
+        let m = mesh(&mut r, sphere(1.0));
+        let mirror = refractive(&mut r, centre_lookup(RefractiveMaterial::mirror()));
+        let probe = ReflectionProbe { resolution: 32, ..default() };
+        let probe = r.world_mut().spawn((m, mirror, probe, Transform::IDENTITY, Visibility::Hidden)).id();
+        spawn_camera(&mut r, EYE, Vec3::ZERO);
+        settle_shaders(&mut r, 10);
+        r.step(3);
+        six_boxes(&mut r);
+        let mut entity = r.world_mut().entity_mut(probe);
+        entity.insert(BakeProbe { path: file.clone() });
+        entity.get_mut::<ReflectionProbe>().unwrap().resolution = size;
+        let reports = bake_reports(&mut r);
+        assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
+        assert_eq!(reports[0].result, Ok(size));
+        let image = bevy_prism::bake::read_ktx2(&std::fs::read(&file).unwrap()).unwrap();
+        let data = image.data.unwrap();
+        let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
+        let s = size as usize;
+        for (face, colour) in AXIS_COLORS.iter().enumerate() {
+            let base = (face * s * s + s / 2 * s + s / 2) * 4;
+            let texel = Vec3::new(half(base), half(base + 1), half(base + 2));
+            assert!(near(texel, *colour, 0.02), "{size}²: face {face} baked {texel}, not its box's {colour}");
+        }
     }
 }
 
