@@ -493,6 +493,9 @@ pub struct RefractiveMaterialKey {
     pub fresnel: u8,
     /// Whether an environment cubemap is bound (black otherwise).
     pub environment: bool,
+    /// Whether that cubemap is a probe's, whose coarsest level (live, with mips) holds the
+    /// environment's mean in every face: one read instead of six for light trapped in a mesh.
+    pub probe_environment: bool,
     /// Whether the medium absorbs (Beer–Lambert).
     pub absorption: bool,
     /// Search steps `(linear, secant)` of a distance search; `None`: lookups by direction
@@ -513,6 +516,7 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
             samples: o.samples.len().min(MAX_SPECTRAL_SAMPLES) as u8,
             fresnel: o.fresnel.shader_index() as u8,
             environment: material.environment.is_some(),
+            probe_environment: material.environment.is_some() && material.probe_slot.is_some(),
             absorption: o.absorption != Vec3::ZERO,
             exit: {
                 let model = material.exit_resolved;
@@ -553,6 +557,7 @@ impl RefractiveMaterialKey {
         for (on, name) in [
             (self.mirror, "PRISM_MIRROR"),
             (self.environment, "PRISM_ENVIRONMENT"),
+            (self.probe_environment, "PRISM_PROBE_ENVIRONMENT"),
             (self.absorption, "PRISM_ABSORPTION"),
         ] {
             if on {

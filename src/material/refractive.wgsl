@@ -100,13 +100,18 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 
 // The mean of the environment cubemap over all directions (optics::exit::InnerPath's
 // `environment_mean`): the mean of its six faces' texels at the coarsest level. A probe's
-// coarsest level holds the mean over all six faces in every face (probe/render/mips.rs), a
-// cubemap of your own with a full mip chain (skybox::equirect_to_cubemap's) each face's mean;
-// reading all six gives the environment's mean for both (one face alone gave that face's).
-// A cubemap without mips gives the mean of its six face centres' texels.
+// coarsest level holds the mean over all six faces in every face (probe/render/mips.rs): one
+// read (decided at pipeline creation: a branch on the level count cost llvmpipe what six
+// reads do). A cubemap of your own with a full mip chain (skybox::equirect_to_cubemap's)
+// holds each face's mean there: all six are read (one alone gave that face's); without mips,
+// the mean is of the six face centres' texels. (A baked probe's file has one level: its
+// +X face's centre texel stands for the mean.)
 fn environment_mean() -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
     let coarsest = f32(textureNumLevels(environment) - 1u);
+#ifdef PRISM_PROBE_ENVIRONMENT
+    return textureSampleLevel(environment, nearest_sampler, vec3(1.0, 0.0, 0.0), coarsest).rgb;
+#else
     let x = vec3(1.0, 0.0, 0.0);
     let y = vec3(0.0, 1.0, 0.0);
     let z = vec3(0.0, 0.0, 1.0);
@@ -117,6 +122,7 @@ fn environment_mean() -> vec3<f32> {
         + textureSampleLevel(environment, nearest_sampler, z, coarsest).rgb
         + textureSampleLevel(environment, nearest_sampler, -z, coarsest).rgb;
     return faces / 6.0;
+#endif
 #else
     return vec3(0.0);
 #endif
