@@ -30,11 +30,13 @@ pub fn check_cube_texture(image: &Image, features: WgpuFeatures) -> Result<(), S
     let d = &image.texture_descriptor;
     let view = image.texture_view_descriptor.as_ref().and_then(|v| v.dimension);
     if view != Some(TextureViewDimension::Cube) {
-        return Err(format!(
-            "its view is {view:?}, not a cube ({}×{}×{} texels; an equirectangular image needs \
-             bevy_prism::skybox::equirect_to_cubemap)",
-            d.size.width, d.size.height, d.size.depth_or_array_layers
-        ));
+        let (w, h, layers) = (d.size.width, d.size.height, d.size.depth_or_array_layers);
+        let hint = match layers {
+            1 => "; an equirectangular image needs bevy_prism::skybox::equirect_to_cubemap",
+            6 => "; give it a TextureViewDescriptor with dimension Cube",
+            _ => "",
+        };
+        return Err(format!("its view is {view:?}, not a cube ({w}×{h}×{layers} texels{hint})"));
     }
     if d.size.width != d.size.height || d.size.width == 0 || d.size.depth_or_array_layers != 6 {
         return Err(format!(
@@ -195,7 +197,7 @@ mod tests {
         assert_eq!(check_cube_texture(&image((8, 8, 6), TextureFormat::Rgba8UnormSrgb, cube), none), Ok(()));
         let refused = [
             (image((512, 256, 1), TextureFormat::Rgba32Float, None), "equirect_to_cubemap"),
-            (image((8, 8, 6), TextureFormat::Rgba16Float, None), "not a cube"),
+            (image((8, 8, 6), TextureFormat::Rgba16Float, None), "dimension Cube"),
             (image((8, 8, 6), TextureFormat::Rgba16Float, Some(TextureViewDimension::D2Array)), "D2Array"),
             (image((8, 4, 6), TextureFormat::Rgba16Float, cube), "8×4×6 texels"),
             (image((8, 8, 6), TextureFormat::Rgba32Float, cube), "Rgba32Float"),

@@ -117,7 +117,7 @@ impl ProbeTable {
 }
 
 pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<ProbeTable>().init_resource::<ResolvedExits>();
+    app.init_resource::<ProbeTable>().init_resource::<ResolvedExits>().init_resource::<SharedCopies>();
     if let Some(mut buffers) = app.world_mut().get_resource_mut::<Assets<ShaderBuffer>>() {
         let _ = buffers.insert(PROBE_TABLE.id(), ShaderBuffer::from(vec![ProbeRow::default(); INITIAL_ROWS]));
     }
@@ -251,6 +251,27 @@ impl Binding {
     }
 }
 
+/// The copies [`bind_materials`] made of shared materials, and the material each copies: an
+/// edit of the original reaches its copies.
+#[derive(Resource, Default)]
+pub(super) struct SharedCopies(HashMap<AssetId<RefractiveMaterial>, AssetId<RefractiveMaterial>>);
+
+/// What you set on a material: the fields the plugin sets cleared.
+fn settings(m: &RefractiveMaterial) -> RefractiveMaterial {
+    RefractiveMaterial {
+        exit_resolved: ExitSurface::default(),
+        exit_map: None,
+        exit_map_sphere: Vec4::ZERO,
+        neighbour: None,
+        neighbour_environment: None,
+        neighbour_sky: None,
+        environment: None,
+        sky: None,
+        probe_slot: None,
+        ..m.clone()
+    }
+}
+
 /// The exit models [`ExitSurface::Auto`] picks, by mesh (forgotten when a mesh changes).
 #[derive(Resource, Default)]
 pub(super) struct ResolvedExits(HashMap<AssetId<Mesh>, ExitSurface>);
@@ -315,7 +336,8 @@ pub(super) fn tag_samplers(
 
 /// Points each material at its entity's probe (cubemap, sky, table slot) and exit model. A
 /// material shared by entities that need different bindings is copied for each further one
-/// (logged once per copy): a material binds one cubemap and one exit surface.
+/// (logged once per copy): a material binds one cubemap and one exit surface. Edits of the
+/// original reach its copies the frame after.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn bind_materials(
     mut objects: Query<
@@ -333,10 +355,36 @@ pub(super) fn bind_materials(
     mut skies: super::environment::SkyCheck,
     reflection_probes: Query<(), With<ReflectionProbe>>,
     mut not_probes: Local<HashSet<(Entity, Entity)>>,
+    mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
+    mut shared: ResMut<SharedCopies>,
 ) {
     for event in mesh_events.read() {
         if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
             resolved.0.remove(id);
+        }
+    }
+    // An edited original is copied again into its copies (their bindings are applied below).
+    for event in material_events.read() {
+        match *event {
+            AssetEvent::Modified { id } => {
+                let Some(original) = materials.get(id).cloned() else { continue };
+                let stale: Vec<_> = shared
+                    .0
+                    .iter()
+                    .filter(|(copy, of)| {
+                        **of == id
+                            && materials.get(**copy).is_some_and(|c| settings(c) != settings(&original))
+                    })
+                    .map(|(copy, _)| *copy)
+                    .collect();
+                for copy in stale {
+                    let _ = materials.insert(copy, original.clone());
+                }
+            }
+            AssetEvent::Removed { id } => {
+                shared.0.remove(&id);
+            }
+            _ => {}
         }
     }
     // Material asset -> the binding of the first entity that uses it this frame.
@@ -410,6 +458,8 @@ pub(super) fn bind_materials(
                 );
                 let new = materials.add(copy);
                 bound.insert(new.id(), binding);
+                let original = shared.0.get(&handle.id()).copied().unwrap_or(handle.id());
+                shared.0.insert(new.id(), original);
                 handle.0 = new;
                 continue;
             }

@@ -103,3 +103,55 @@ fn bad_probes_do_not_break_the_scene() {
         assert!(near(rgb(face.sample_uv(0.5, 0.5)), red, 0.02));
     }
 }
+
+/// One material shared by two glass balls, each with its own probe (so the second gets a
+/// copy bound to its probe): an edit of the material (`base_color_mix` 1, a red base
+/// colour) shows on both balls, not only on the one that kept the original (as before
+/// 2026-12-21), and each ball still samples its own probe.
+#[test]
+fn edits_of_a_shared_material_reach_every_entity() {
+    let mut r = renderer();
+    let m = mesh(&mut r, sphere(0.4));
+    let handle = r.world_mut().resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::glass());
+    let centres = [Vec3::new(-0.6, 0.0, 0.0), Vec3::new(0.6, 0.0, 0.0)];
+    let balls: Vec<Entity> = centres
+        .iter()
+        .map(|c| {
+            let probe = ReflectionProbe { resolution: 16, ..default() };
+            let bundle = (m.clone(), MeshMaterial3d(handle.clone()), probe, Transform::from_translation(*c));
+            r.world_mut().spawn(bundle).id()
+        })
+        .collect();
+    let eye = Vec3::new(0.0, 0.0, 3.0);
+    let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+    settle_shaders(&mut r, 20);
+    r.step(2);
+    let slots: Vec<Option<u32>> = balls
+        .iter()
+        .map(|&b| {
+            let h = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(b).unwrap();
+            r.world().resource::<Assets<RefractiveMaterial>>().get(h).unwrap().probe_slot
+        })
+        .collect();
+    assert!(slots[0].is_some() && slots[1].is_some() && slots[0] != slots[1], "own probes: {slots:?}");
+
+    let red = Vec3::new(0.9, 0.1, 0.1);
+    {
+        let mut materials = r.world_mut().resource_mut::<Assets<RefractiveMaterial>>();
+        let mut material = materials.get_mut(&handle).unwrap();
+        material.base_color = Color::linear_rgb(red.x, red.y, red.z);
+        material.base_color_mix = 1.0;
+    }
+    settle_shaders(&mut r, 20);
+    r.step(3);
+    let view = r.read_main_view().unwrap();
+    for centre in centres {
+        let pixels: Vec<Vec3> = (0..VIEW * VIEW)
+            .filter(|i| hit_sphere(eye, pixel_ray(&camera, i % VIEW, i / VIEW, VIEW), centre, 0.3).is_some())
+            .map(|i| rgb(view.get(i % VIEW, i / VIEW)))
+            .collect();
+        assert!(pixels.len() > 20, "{} pixels", pixels.len());
+        let off = pixels.iter().filter(|p| !near(**p, red, 0.02)).count();
+        assert_eq!(off, 0, "ball at {centre}: {off} of {} pixels not the edited base colour", pixels.len());
+    }
+}
