@@ -87,6 +87,15 @@ pub(super) fn update_exit_maps(
         let built = match built {
             Ok(map) => {
                 debug!("exit map of mesh {id} built");
+                if 2.0 * map.radius > 32_000.0 {
+                    warn!(
+                        "RefractiveMaterial of {entity}: mesh {id} spans {:.0} units in its local space; its exit map \
+                         stores distances as half floats (the background at {}), so exits beyond about 32 000 units \
+                         are lost: scale its vertices down and its Transform up",
+                        2.0 * map.radius,
+                        crate::cubemap::BACKGROUND_DISTANCE
+                    );
+                }
                 Some(Built { sphere: map.centre.extend(map.radius), image: images.add(image(&map)) })
             }
             Err(why) => {

@@ -117,7 +117,10 @@ impl ProbeTable {
 }
 
 pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<ProbeTable>().init_resource::<ResolvedExits>().init_resource::<SharedCopies>();
+    app.init_resource::<ProbeTable>()
+        .init_resource::<ResolvedExits>()
+        .init_resource::<SharedCopies>()
+        .init_resource::<OwnCubemaps>();
     if let Some(mut buffers) = app.world_mut().get_resource_mut::<Assets<ShaderBuffer>>() {
         let _ = buffers.insert(PROBE_TABLE.id(), ShaderBuffer::from(vec![ProbeRow::default(); INITIAL_ROWS]));
     }
@@ -224,18 +227,20 @@ impl Binding {
             && map.is_none_or(|(_, c)| m.exit_map_sphere == c)
     }
 
-    fn apply(&self, m: &mut RefractiveMaterial) {
+    /// Sets the binding on `m`; `own` is the cubemap and sky you had set on the material
+    /// before a probe was bound to it, for an entity that has no probe (any longer).
+    fn apply(&self, m: &mut RefractiveMaterial, own: Option<&OwnCubemap>) {
         match &self.probe {
             Some((cube, sky, slot)) => {
                 m.environment = Some(cube.clone());
                 m.sky = sky.clone();
                 m.probe_slot = *slot;
             }
-            // The probe is gone (despawned, or no longer a probe): so is what it bound, which
-            // would hold its cubemap alive and point at a table row another probe may take.
+            // The probe is gone (despawned, or no longer a probe), or this is a copy for an
+            // entity without one: what a probe bound goes (it would hold its cubemap alive and
+            // point at a table row another probe may take), and your own comes back.
             None if m.probe_slot.is_some() => {
-                m.environment = None;
-                m.sky = None;
+                (m.environment, m.sky) = own.cloned().unwrap_or_default();
                 m.probe_slot = None;
             }
             None => {}
@@ -255,6 +260,13 @@ impl Binding {
 /// edit of the original reaches its copies.
 #[derive(Resource, Default)]
 pub(super) struct SharedCopies(HashMap<AssetId<RefractiveMaterial>, AssetId<RefractiveMaterial>>);
+
+/// A material's `environment` and `sky` as you set them.
+type OwnCubemap = (Option<Handle<Image>>, Option<Handle<Image>>);
+
+/// The cubemaps you set on materials before a probe was bound to them, by material.
+#[derive(Resource, Default)]
+pub(super) struct OwnCubemaps(HashMap<AssetId<RefractiveMaterial>, OwnCubemap>);
 
 /// What you set on a material: the fields the plugin sets cleared.
 fn settings(m: &RefractiveMaterial) -> RefractiveMaterial {
@@ -357,6 +369,7 @@ pub(super) fn bind_materials(
     mut not_probes: Local<HashSet<(Entity, Entity)>>,
     mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
     mut shared: ResMut<SharedCopies>,
+    mut own: ResMut<OwnCubemaps>,
 ) {
     for event in mesh_events.read() {
         if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
@@ -383,6 +396,7 @@ pub(super) fn bind_materials(
             }
             AssetEvent::Removed { id } => {
                 shared.0.remove(&id);
+                own.0.remove(&id);
             }
             _ => {}
         }
@@ -442,6 +456,13 @@ pub(super) fn bind_materials(
             exit = ExitSurface::None;
         }
         let binding = Binding { probe, exit, exit_map, neighbour };
+        let original = shared.0.get(&handle.id()).copied().unwrap_or(handle.id());
+        if binding.probe.is_some()
+            && material.probe_slot.is_none()
+            && (material.environment.is_some() || material.sky.is_some())
+        {
+            own.0.insert(original, (material.environment.clone(), material.sky.clone()));
+        }
         match bound.get(&handle.id()) {
             None => {
                 bound.insert(handle.id(), binding.clone());
@@ -450,7 +471,7 @@ pub(super) fn bind_materials(
             Some(_) => {
                 // Shared with an entity that needs another binding: this entity gets a copy.
                 let mut copy = material.clone();
-                binding.apply(&mut copy);
+                binding.apply(&mut copy, own.0.get(&original));
                 info!(
                     "RefractiveMaterial {} is shared by entities of different probes or exit surfaces; \
                      {entity} gets its own copy",
@@ -458,7 +479,6 @@ pub(super) fn bind_materials(
                 );
                 let new = materials.add(copy);
                 bound.insert(new.id(), binding);
-                let original = shared.0.get(&handle.id()).copied().unwrap_or(handle.id());
                 shared.0.insert(new.id(), original);
                 handle.0 = new;
                 continue;
@@ -467,7 +487,7 @@ pub(super) fn bind_materials(
         if !binding.holds(material)
             && let Some(mut material) = materials.get_mut(&handle.0)
         {
-            binding.apply(&mut material);
+            binding.apply(&mut material, own.0.get(&original));
         }
     }
 }

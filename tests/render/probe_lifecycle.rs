@@ -155,3 +155,51 @@ fn edits_of_a_shared_material_reach_every_entity() {
         assert_eq!(off, 0, "ball at {centre}: {off} of {} pixels not the edited base colour", pixels.len());
     }
 }
+
+/// One material with a cubemap of your own (one colour), shared by a glass ball under a probe
+/// and one under none, spawned in either order: the ball without a probe shows your cubemap's
+/// colour (a uniform environment through clear glass), whichever entity the plugin bound
+/// first (before 2026-12-21 its copy could be cloned from the probe-bound material, and
+/// then it showed black or the other ball's probe).
+#[test]
+fn a_shared_material_keeps_your_cubemap_where_there_is_no_probe() {
+    let colour = Vec3::new(0.6, 0.3, 0.1);
+    for probe_first in [true, false] {
+        let mut r = renderer();
+        let cube = r.world_mut().resource_mut::<Assets<Image>>().add(solid_cube(&[colour; 6], 8));
+        let material = RefractiveMaterial {
+            environment: Some(cube),
+            abbe: f32::INFINITY,
+            ..RefractiveMaterial::glass()
+        };
+        let handle = refractive(&mut r, material);
+        let m = mesh(&mut r, sphere(0.4));
+        let (with_probe, without) = (Vec3::new(-0.6, 0.0, 0.0), Vec3::new(0.6, 0.0, 0.0));
+        // Spawned whole, so that the first entity's archetype (and the plugin's pass) comes first.
+        let spawn = |r: &mut HeadlessRenderer, probe: bool| {
+            let common = (m.clone(), handle.clone());
+            if probe {
+                let probe = ReflectionProbe { resolution: 16, ..default() };
+                r.world_mut().spawn((common, probe, Transform::from_translation(with_probe)));
+            } else {
+                r.world_mut().spawn((common, Transform::from_translation(without)));
+            }
+        };
+        spawn(&mut r, probe_first);
+        spawn(&mut r, !probe_first);
+        let eye = Vec3::new(0.0, 0.0, 3.0);
+        let camera = spawn_camera(&mut r, eye, Vec3::ZERO);
+        settle_shaders(&mut r, 20);
+        r.step(3);
+        let view = r.read_main_view().unwrap();
+        let pixels: Vec<Vec3> = (0..VIEW * VIEW)
+            .filter(|i| hit_sphere(eye, pixel_ray(&camera, i % VIEW, i / VIEW, VIEW), without, 0.2).is_some())
+            .map(|i| rgb(view.get(i % VIEW, i / VIEW)))
+            .collect();
+        let mean = pixels.iter().sum::<Vec3>() / pixels.len().max(1) as f32;
+        assert!(
+            pixels.len() > 20 && near(mean, colour, 0.03),
+            "probe first {probe_first}: the ball without a probe shows {mean}"
+        );
+    }
+}
