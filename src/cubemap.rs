@@ -30,6 +30,30 @@ pub fn is_background(distance: f32) -> bool {
     !(distance < 0.5 * BACKGROUND_DISTANCE)
 }
 
+/// The mip levels below a `size`² face of texels `T` (RGB, RGBA): each texel the mean of the
+/// 2×2 above it, down to 1² (level sizes halve rounding down, as wgpu's do, so an odd size's
+/// last row and column are left out of the level below).
+pub fn mip_levels<T>(face: &[T], size: u32) -> Vec<(u32, Vec<T>)>
+where
+    T: Copy + core::ops::Add<Output = T> + core::ops::Mul<f32, Output = T>,
+{
+    let mut levels = Vec::new();
+    let (mut above, mut n) = (face.to_vec(), size as usize);
+    while n > 1 {
+        let m = (n / 2).max(1);
+        let at = |x: usize, y: usize| above[y * n + x];
+        let level: Vec<T> = (0..m * m)
+            .map(|i| {
+                let (x, y) = (2 * (i % m), 2 * (i / m));
+                (at(x, y) + at(x + 1, y) + at(x, y + 1) + at(x + 1, y + 1)) * 0.25
+            })
+            .collect();
+        levels.push((m as u32, level.clone()));
+        (above, n) = (level, m);
+    }
+    levels
+}
+
 /// Names of the faces in layer order, for logs.
 pub const FACE_NAMES: [&str; 6] = ["+X", "-X", "+Y", "-Y", "+Z", "-Z"];
 

@@ -104,8 +104,8 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
 // read (decided at pipeline creation: a branch on the level count cost llvmpipe what six
 // reads do). A cubemap of your own with a full mip chain (skybox::equirect_to_cubemap's)
 // holds each face's mean there: all six are read (one alone gave that face's); without mips,
-// the mean is of the six face centres' texels. (A baked probe's file has one level: its
-// +X face's centre texel stands for the mean.)
+// the mean is of the six face centres' texels. (A baked probe's file gets a live probe's
+// mip chain when it is bound, probe/baked.rs.)
 fn environment_mean() -> vec3<f32> {
 #ifdef PRISM_ENVIRONMENT
     let coarsest = f32(textureNumLevels(environment) - 1u);

@@ -5,7 +5,10 @@
 //! and is a probe cubemap, the probe's [`ProbeCubemap`] points at it and the probe captures
 //! nothing (as if [`ProbeUpdate::Paused`](super::ProbeUpdate::Paused)); until then, and for
 //! good if the file is missing or is not a probe cubemap (logged with the probe and the path),
-//! the probe captures live.
+//! the probe captures live. A file of one mip level (what [`bake`](crate::bake) writes) gets
+//! the mip chain a live probe's cubemap has, once, when it is bound ([`with_mip_chain`]):
+//! materials read the level of each ray's footprint, and the coarsest level holds the mean over
+//! all six faces in every face (what light trapped in a mesh sees), as after each capture.
 
 use bevy::asset::LoadState;
 use bevy::prelude::*;
@@ -68,6 +71,53 @@ pub fn check_cubemap(image: &Image) -> Result<u32, String> {
     Ok(size)
 }
 
+/// The probe cubemap `image` (of [`check_cubemap`]) with the mip chain of a live probe's:
+/// each level the 2×2 mean of the one above, the last (1²) the mean over all six faces in
+/// every face (`probe/render/mips.wgsl`); `None` if it has its levels already, or no data.
+pub fn with_mip_chain(image: &Image) -> Option<Image> {
+    let size = image.texture_descriptor.size.width;
+    let data = image.data.as_ref()?;
+    if image.texture_descriptor.mip_level_count != 1
+        || size < 2
+        || data.len() != 6 * (size * size) as usize * 8
+    {
+        return None;
+    }
+    let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
+    let n = (size * size) as usize;
+    let mut faces: Vec<Vec<Vec<Vec4>>> = (0..6)
+        .map(|f| {
+            let level0: Vec<Vec4> = (0..n)
+                .map(|t| {
+                    let i = 4 * (f * n + t);
+                    Vec4::new(half(i), half(i + 1), half(i + 2), half(i + 3))
+                })
+                .collect();
+            let below = cubemap::mip_levels(&level0, size).into_iter().map(|(_, level)| level);
+            core::iter::once(level0).chain(below).collect()
+        })
+        .collect();
+    let mean = faces.iter().map(|levels| levels.last().unwrap()[0]).sum::<Vec4>() / 6.0;
+    for levels in &mut faces {
+        *levels.last_mut().unwrap() = vec![mean];
+    }
+    // Mip-major, as KTX2 files and Bevy's loader have it: each level for all six faces. (The
+    // same texels in layer-major order, with `data_order` saying so, showed other faces'
+    // mips as level 0 on llvmpipe: not understood, so the loader's order is kept.)
+    let levels = faces[0].len();
+    let mut mipped = image.clone();
+    mipped.data = Some(
+        (0..levels)
+            .flat_map(|k| faces.iter().flat_map(move |f| f[k].iter()))
+            .flat_map(|t| t.to_array())
+            .flat_map(|c| half::f16::from_f32(c).to_le_bytes())
+            .collect(),
+    );
+    mipped.texture_descriptor.mip_level_count = size.ilog2() + 1;
+    mipped.data_order = bevy::render::render_resource::TextureDataOrder::MipMajor;
+    Some(mipped)
+}
+
 /// Binds loaded baked cubemaps, and falls back to live capture (once, with an error) for
 /// files that failed to load or are not probe cubemaps. A baked image that stops being used
 /// stays bound until the live cubemap is captured (the scheduler swaps it then, as after a
@@ -76,7 +126,7 @@ pub(super) fn bind_baked(
     mut commands: Commands,
     mut probes: Query<(Entity, &BakedCubemap, Option<&BakedState>, &mut ProbeCubemap)>,
     unbaked: Query<Entity, (Without<BakedCubemap>, With<BakedState>)>,
-    images: Res<Assets<Image>>,
+    mut images: ResMut<Assets<Image>>,
     server: Res<AssetServer>,
 ) {
     for (entity, baked, state, mut cubemap) in &mut probes {
@@ -99,6 +149,9 @@ pub(super) fn bind_baked(
         };
         match checked {
             Ok(size) => {
+                if let Some(mipped) = images.get(id).and_then(with_mip_chain) {
+                    let _ = images.insert(id, mipped);
+                }
                 *cubemap = ProbeCubemap { image: baked.0.clone(), resolution: size };
                 commands.entity(entity).insert(BakedState::Bound(id));
             }
@@ -111,5 +164,47 @@ pub(super) fn bind_baked(
     // A BakedCubemap removed: capture live again.
     for entity in &unbaked {
         commands.entity(entity).remove::<BakedState>();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bevy::asset::RenderAssetUsages;
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureViewDescriptor};
+
+    /// A one-level 4² cube of six texel ramps gets three levels in mip-major order: level 0
+    /// as it was, level 1 the 2×2 means, the last the mean over all six faces in every face.
+    #[test]
+    fn baked_cubemaps_get_the_mip_chain_of_a_live_probe() {
+        let value = |f: usize, t: usize| Vec4::new(f as f32, t as f32, 1.0, 4.0);
+        let data: Vec<u8> = (0..6)
+            .flat_map(|f| (0..16).map(move |t| value(f, t)))
+            .flat_map(|v| v.to_array())
+            .flat_map(|c| half::f16::from_f32(c).to_le_bytes())
+            .collect();
+        let size = Extent3d { width: 4, height: 4, depth_or_array_layers: 6 };
+        let mut image =
+            Image::new(size, TextureDimension::D2, data, cubemap::FORMAT, RenderAssetUsages::default());
+        image.texture_view_descriptor =
+            Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+        let mipped = with_mip_chain(&image).unwrap();
+        assert_eq!(mipped.texture_descriptor.mip_level_count, 3);
+        assert!(with_mip_chain(&mipped).is_none(), "made once");
+        let out = mipped.data.unwrap();
+        let texel = |i: usize| {
+            let c =
+                |k: usize| half::f16::from_le_bytes([out[8 * i + 2 * k], out[8 * i + 2 * k + 1]]).to_f32();
+            Vec4::new(c(0), c(1), c(2), c(3))
+        };
+        assert_eq!(out.len(), 6 * (16 + 4 + 1) * 8);
+        let mean = Vec4::new(2.5, 7.5, 1.0, 4.0);
+        for f in 0..6 {
+            assert_eq!(texel(f * 16 + 5), value(f, 5), "face {f}, level 0");
+            // Level 1, texel (1, 0): level-0 texels (2, 0), (3, 0), (2, 1), (3, 1).
+            let want = (value(f, 2) + value(f, 3) + value(f, 6) + value(f, 7)) / 4.0;
+            assert_eq!(texel(6 * 16 + f * 4 + 1), want, "face {f}, level 1");
+            assert_eq!(texel(6 * 20 + f), mean, "face {f}, last level");
+        }
     }
 }

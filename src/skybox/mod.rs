@@ -118,27 +118,6 @@ fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
     faces
 }
 
-/// The mip levels below a `size`² face: each texel the mean of the 2×2 above it, down to 1²
-/// (level sizes halve rounding down, as wgpu's do, so an odd size's last row and column are
-/// left out of the level below).
-fn mip_chain(face: &[Vec3], size: u32) -> Vec<(u32, Vec<Vec3>)> {
-    let mut levels = Vec::new();
-    let (mut above, mut n) = (face.to_vec(), size as usize);
-    while n > 1 {
-        let m = (n / 2).max(1);
-        let at = |x: usize, y: usize| above[y * n + x];
-        let level: Vec<Vec3> = (0..m * m)
-            .map(|i| {
-                let (x, y) = (2 * (i % m), 2 * (i / m));
-                (at(x, y) + at(x + 1, y) + at(x, y + 1) + at(x + 1, y + 1)) * 0.25
-            })
-            .collect();
-        levels.push((m as u32, level.clone()));
-        (above, n) = (level, m);
-    }
-    levels
-}
-
 /// The byte offset of face `face`'s texel `(x, y)` at mip level 0 in the data of
 /// [`equirect_to_cubemap`]'s image (faces are stored one after another, each with its mip
 /// chain: wgpu's layer-major order).
@@ -154,7 +133,7 @@ fn cube_image(faces: &[Vec3], size: u32) -> Image {
     let mut texels = Vec::new();
     for face in faces.chunks(n) {
         texels.extend_from_slice(face);
-        for (_, level) in mip_chain(face, size) {
+        for (_, level) in cubemap::mip_levels(face, size) {
             texels.extend(level);
         }
     }
@@ -426,7 +405,7 @@ mod tests {
     #[test]
     fn mip_levels_average_the_level_above() {
         let face: Vec<Vec3> = (0..36).map(|i| Vec3::new(i as f32, (i % 6) as f32, 1.0)).collect();
-        let chain = mip_chain(&face, 6);
+        let chain = cubemap::mip_levels(&face, 6);
         assert_eq!(chain.iter().map(|(n, l)| (*n, l.len())).collect::<Vec<_>>(), [(3, 9), (1, 1)]);
         // Level 1, texel (1, 0): face texels (2, 0), (3, 0), (2, 1), (3, 1).
         assert_eq!(chain[0].1[1], (face[2] + face[3] + face[8] + face[9]) * 0.25);

@@ -8,6 +8,7 @@ use bevy_prism::optics::ExitSurface;
 use bevy_prism::optics::exit::{BoxInterior, Interior, SphereInterior};
 use bevy_prism::optics::lookup::by_throughput;
 use bevy_prism::prelude::*;
+use bevy_prism::probe::BakedCubemap;
 
 use crate::common::*;
 
@@ -428,17 +429,55 @@ fn assert_trapped_light_matches(
 /// colour (what one texel of the coarsest level gave before 2026-12-21).
 #[test]
 fn light_trapped_in_a_mesh_sees_the_mean_of_a_cubemap_of_your_own() {
-    let half = Vec3::splat(0.35);
-    let rotation = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.5);
     let mut r = renderer();
     let cube = r.world_mut().resource_mut::<Assets<Image>>().add(solid_cube(&AXIS_COLORS, 16));
     let material =
         RefractiveMaterial { internal_bounces: 0, environment: Some(cube), ..glass(2.42, ExitSurface::Mesh) };
-    let m = mesh(&mut r, Cuboid::from_size(half * 2.0));
-    let mat = refractive(&mut r, material.clone());
-    r.world_mut().spawn((m, mat, Transform::from_rotation(rotation)));
-    let camera = spawn_camera(&mut r, Vec3::new(0.0, 0.0, 2.5), Vec3::ZERO);
-    warm_up(&mut r);
+    assert_trapped_light_shows_the_six_faces_mean(&mut r, material, ());
+}
+
+/// The same with the cubemap baked: one colour per face in the one-level KTX2 file a bake
+/// writes, bound with `BakedCubemap` to the cube's own probe. The mip chain made when it is
+/// bound holds the mean of the six faces at its coarsest level, so the trapped light shows
+/// that mean, not the +X face's colour (what the file's only level gave before 2026-12-21).
+#[test]
+fn light_trapped_in_a_mesh_sees_the_mean_of_a_baked_cubemap() {
+    let dir = std::env::temp_dir().join(format!("bevy_prism-baked-mean-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let size = 16u32;
+    let texels: Vec<u8> = AXIS_COLORS
+        .iter()
+        .flat_map(|c| (0..size * size).flat_map(move |_| [c.x, c.y, c.z, 4.0]))
+        .flat_map(|v| half::f16::from_f32(v).to_le_bytes())
+        .collect();
+    std::fs::write(dir.join("six.ktx2"), bevy_prism::bake::ktx2_cubemap(size, &texels).unwrap()).unwrap();
+    let mut r = HeadlessRenderer::with_asset_folder(VIEW, VIEW, &dir);
+    r.world_mut().insert_resource(ClearColor(Color::linear_rgb(SKY.x, SKY.y, SKY.z)));
+    r.world_mut().insert_resource(GlobalAmbientLight::NONE);
+    let baked = r.world().resource::<AssetServer>().load::<Image>("six.ktx2");
+    let material =
+        centre_lookup(RefractiveMaterial { internal_bounces: 0, ..glass(2.42, ExitSurface::Mesh) });
+    let probe = ReflectionProbe { resolution: size, ..default() };
+    assert_trapped_light_shows_the_six_faces_mean(&mut r, material, (probe, BakedCubemap(baked.clone())));
+    let image = r.world().resource::<Assets<Image>>().get(&baked).unwrap();
+    assert_eq!(image.texture_descriptor.mip_level_count, 5, "the mip chain of a 16² probe");
+}
+
+/// Renders a diamond-index cube (turned, `material` with `extra` on its entity) and checks
+/// that its trapped light shows the mean of `AXIS_COLORS`, every other ray the face colour
+/// of its direction.
+fn assert_trapped_light_shows_the_six_faces_mean(
+    r: &mut HeadlessRenderer,
+    material: RefractiveMaterial,
+    extra: impl Bundle,
+) {
+    let half = Vec3::splat(0.35);
+    let rotation = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.5);
+    let m = mesh(r, Cuboid::from_size(half * 2.0));
+    let mat = refractive(r, material.clone());
+    r.world_mut().spawn((m, mat, Transform::from_rotation(rotation), extra));
+    let camera = spawn_camera(r, Vec3::new(0.0, 0.0, 2.5), Vec3::ZERO);
+    warm_up(r);
     r.step(3);
     let view = r.read_main_view().unwrap();
     assert_eq!(bad_texels(&view), (0, 0));
