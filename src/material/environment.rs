@@ -52,18 +52,17 @@ pub fn check_cube_texture(image: &Image, features: WgpuFeatures) -> Result<(), S
 
 /// Which probe skyboxes a material can bind.
 #[derive(SystemParam)]
-pub(super) struct SkyCheck<'w, 's> {
+pub(super) struct SkyCheck<'w> {
     images: Res<'w, Assets<Image>>,
     device: Option<Res<'w, RenderDevice>>,
     reported: ResMut<'w, ReportedSkies>,
-    _state: Local<'s, ()>,
 }
 
 /// Skybox images already reported as unusable.
 #[derive(Resource, Default)]
 pub(super) struct ReportedSkies(HashSet<AssetId<Image>>);
 
-impl SkyCheck<'_, '_> {
+impl SkyCheck<'_> {
     /// `sky` (`probe`'s skybox) if it is a usable cube texture now, else `None`; an image that
     /// has loaded and is not one is reported once.
     pub(super) fn usable(&mut self, probe: Entity, sky: &Option<Handle<Image>>) -> Option<Handle<Image>> {
@@ -77,13 +76,18 @@ impl SkyCheck<'_, '_> {
                     error!(
                         "ReflectionProbe {probe}: its skybox image {} is not usable as a cubemap: {why}; \
                          materials sampling the probe show the clear colour where rays escape",
-                        handle.path().map_or_else(|| format!("{:?}", handle.id()), |p| p.to_string())
+                        image_name(handle)
                     );
                 }
                 None
             }
         }
     }
+}
+
+/// An image's path for logs, or its id when it has none.
+fn image_name(handle: &Handle<Image>) -> String {
+    handle.path().map_or_else(|| format!("{:?}", handle.id()), |p| p.to_string())
 }
 
 /// The cube textures of a material a user can set, by field name.
@@ -156,11 +160,11 @@ pub(super) fn set_aside_bad_cubemaps(
         if !copies.is_copy(id) {
             let entities: Vec<String> =
                 users.iter().filter(|(_, m)| m.id() == id).map(|(e, _)| e.to_string()).collect();
-            let image = handle.path().map_or_else(|| format!("{:?}", handle.id()), |p| p.to_string());
             error!(
-                "RefractiveMaterial {id} (entities [{}]): {name} image {image} is not usable as a \
+                "RefractiveMaterial {id} (entities [{}]): {name} image {} is not usable as a \
                  cubemap: {why}; rendering without it until it is",
-                entities.join(", ")
+                entities.join(", "),
+                image_name(&handle)
             );
         }
         set_aside.0.insert((id, name), handle);

@@ -115,21 +115,17 @@ fn triangles(mesh: &Mesh) -> Result<(Vec<Vec3>, Option<Vec<Vec3>>, Vec<[u32; 3]>
     if mesh.primitive_topology() != PrimitiveTopology::TriangleList {
         return Err(format!("its topology is {:?}, not a triangle list", mesh.primitive_topology()));
     }
-    let extracted = |_| super::MESH_IN_RENDER_WORLD_ONLY.to_string();
-    let vec3s = |name| match mesh.try_attribute_option(name) {
-        Ok(Some(VertexAttributeValues::Float32x3(p))) => {
-            Some(p.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>())
-        }
+    let positions = super::mesh_positions(mesh)?.ok_or("it has no Float32x3 positions")?;
+    let normals = match mesh.try_attribute_option(Mesh::ATTRIBUTE_NORMAL) {
+        Ok(Some(VertexAttributeValues::Float32x3(n))) => Some(n.iter().map(|n| Vec3::from(*n)).collect()),
         _ => None,
     };
-    mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION).map_err(extracted)?;
-    let positions = vec3s(Mesh::ATTRIBUTE_POSITION).ok_or("it has no Float32x3 positions")?;
-    let tris = match mesh.try_indices_option().map_err(extracted)? {
+    let tris = match mesh.try_indices_option().map_err(|_| super::MESH_IN_RENDER_WORLD_ONLY)? {
         Some(Indices::U32(i)) => i.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
         Some(Indices::U16(i)) => i.chunks_exact(3).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32]).collect(),
         None => (0..positions.len() as u32 / 3).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect(),
     };
-    Ok((positions, vec3s(Mesh::ATTRIBUTE_NORMAL), tris))
+    Ok((positions, normals, tris))
 }
 
 /// The map as a texture in the layout of the module docs.

@@ -102,6 +102,9 @@ pub(super) struct ProbeTable {
     /// Probes whose own entity is a sphere or box other materials can trace through: its
     /// shape model, the probe's centre, and whether it is glass (else a mirror).
     objects: HashMap<Entity, (ExitSurface, Vec3, bool)>,
+    /// Each probe's skybox while it is a usable cube texture: what its row says and what
+    /// materials bind as their `sky`, decided once a frame.
+    skyboxes: HashMap<Entity, Handle<Image>>,
 }
 
 impl ProbeTable {
@@ -149,14 +152,16 @@ pub(super) fn update_probe_table(
     let mut dirty = false;
     let old_rows = table.rows.len();
     table.objects.clear();
+    table.skyboxes.clear();
     for (probe, transform, sky, material) in &probes {
         let slot = table.slot(probe) as usize;
         if slot >= table.rows.len() {
             let rows = (slot + 1).next_power_of_two().max(INITIAL_ROWS);
             table.rows.resize(rows, ProbeRow::default());
         }
-        let skybox = skies.usable(probe, &sky.skybox).is_some();
-        let mut row = ProbeRow::new(transform.translation(), sky, skybox);
+        let skybox = skies.usable(probe, &sky.skybox);
+        let mut row = ProbeRow::new(transform.translation(), sky, skybox.is_some());
+        table.skyboxes.extend(skybox.map(|s| (probe, s)));
         if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
             row = row.with_object(transform, material);
             if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.exit_resolved {
@@ -356,7 +361,7 @@ pub(super) fn bind_materials(
         (Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&Mesh3d>),
         Without<super::capture_lod::CaptureTwin>,
     >,
-    probes: Query<(&ProbeCubemap, &ProbeSky)>,
+    probes: Query<&ProbeCubemap, With<ProbeSky>>,
     parents: Query<&ChildOf>,
     table: Res<ProbeTable>,
     meshes: Res<Assets<Mesh>>,
@@ -364,7 +369,6 @@ pub(super) fn bind_materials(
     mut resolved: ResMut<ResolvedExits>,
     mut exit_maps: ResMut<super::exit_map::ExitMaps>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
-    mut skies: super::environment::SkyCheck,
     reflection_probes: Query<(), With<ReflectionProbe>>,
     mut not_probes: Local<HashSet<(Entity, Entity)>>,
     mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
@@ -418,12 +422,12 @@ pub(super) fn bind_materials(
             .filter(|_| material.trace_neighbour)
             .and_then(|p| nearest_neighbour(&table, p, material.optics().reflectance >= 1.0))
             .and_then(|(q, shape)| {
-                let (cube, sky) = probes.get(q).ok()?;
-                Some(((*table.slots.get(&q)?, shape), cube.image.clone(), skies.usable(q, &sky.skybox)))
+                let cube = probes.get(q).ok()?;
+                Some(((*table.slots.get(&q)?, shape), cube.image.clone(), table.skyboxes.get(&q).cloned()))
             });
         let probe = probe_entity.and_then(|p| {
-            let (cube, sky) = probes.get(p).ok()?;
-            Some((cube.image.clone(), skies.usable(p, &sky.skybox), table.slots.get(&p).copied()))
+            let cube = probes.get(p).ok()?;
+            Some((cube.image.clone(), table.skyboxes.get(&p).cloned(), table.slots.get(&p).copied()))
         });
         let mut exit = match (material.exit.sanitized().0, mesh) {
             (ExitSurface::Auto, Some(mesh)) => match resolved.0.get(&mesh.id()) {
