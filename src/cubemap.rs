@@ -37,10 +37,11 @@ pub fn mip_levels<T>(face: &[T], size: u32) -> Vec<(u32, Vec<T>)>
 where
     T: Copy + core::ops::Add<Output = T> + core::ops::Mul<f32, Output = T>,
 {
-    let mut levels = Vec::new();
-    let (mut above, mut n) = (face.to_vec(), size as usize);
+    let mut levels: Vec<(u32, Vec<T>)> = Vec::new();
+    let mut n = size as usize;
     while n > 1 {
         let m = (n / 2).max(1);
+        let above = levels.last().map_or(face, |(_, level)| level.as_slice());
         let at = |x: usize, y: usize| above[y * n + x];
         let level: Vec<T> = (0..m * m)
             .map(|i| {
@@ -48,10 +49,15 @@ where
                 (at(x, y) + at(x + 1, y) + at(x, y + 1) + at(x + 1, y + 1)) * 0.25
             })
             .collect();
-        levels.push((m as u32, level.clone()));
-        (above, n) = (level, m);
+        levels.push((m as u32, level));
+        n = m;
     }
     levels
+}
+
+/// An image's asset path for logs, or its id when it has none.
+pub(crate) fn image_name(handle: &bevy::asset::Handle<bevy::image::Image>) -> String {
+    handle.path().map_or_else(|| format!("{:?}", handle.id()), |p| p.to_string())
 }
 
 /// Names of the faces in layer order, for logs.

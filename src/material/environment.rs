@@ -24,6 +24,7 @@ use bevy::render::settings::WgpuFeatures;
 
 use super::RefractiveMaterial;
 use super::capture_lod::TwinMaterials;
+use crate::cubemap::image_name;
 
 /// Why `image` cannot be bound as a material's cube texture, on a device with `features`.
 pub fn check_cube_texture(image: &Image, features: WgpuFeatures) -> Result<(), String> {
@@ -83,11 +84,6 @@ impl SkyCheck<'_> {
             }
         }
     }
-}
-
-/// An image's path for logs, or its id when it has none.
-fn image_name(handle: &Handle<Image>) -> String {
-    handle.path().map_or_else(|| format!("{:?}", handle.id()), |p| p.to_string())
 }
 
 /// The cube textures of a material a user can set, by field name.

@@ -113,7 +113,7 @@ pub fn with_mip_chain(image: &Image) -> Option<Image> {
             .flat_map(|c| half::f16::from_f32(c).to_le_bytes())
             .collect(),
     );
-    mipped.texture_descriptor.mip_level_count = size.ilog2() + 1;
+    mipped.texture_descriptor.mip_level_count = levels as u32;
     mipped.data_order = bevy::render::render_resource::TextureDataOrder::MipMajor;
     Some(mipped)
 }
@@ -140,7 +140,7 @@ pub(super) fn bind_baked(
         if settled {
             continue;
         }
-        let path = baked.0.path().map_or_else(|| format!("{id:?}"), |p| p.to_string());
+        let path = cubemap::image_name(&baked.0);
         let checked = match (images.get(id), server.get_load_state(id)) {
             (Some(image), _) => check_cubemap(image),
             (None, Some(LoadState::Failed(e))) => Err(e.to_string()),

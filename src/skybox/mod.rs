@@ -269,7 +269,7 @@ fn convert_equirect_skyboxes(
         }
         if let Some(LoadState::Failed(e)) = server.get_load_state(id) {
             if !failed.contains(&id) {
-                let path = sky.image.path().map_or_else(|| format!("{id}"), |p| p.to_string());
+                let path = cubemap::image_name(&sky.image);
                 error!("EquirectSkybox on {entity}: cannot load {path}: {e}; keeping the current sky");
                 failed.push(id);
             }
@@ -290,7 +290,7 @@ fn convert_equirect_skyboxes(
         match equirect_to_cubemap(&source, face_size) {
             Ok((cube, report)) => {
                 if report.clamped_texels > 0 {
-                    let path = sky.image.path().map_or_else(|| format!("{id}"), |p| p.to_string());
+                    let path = cubemap::image_name(&sky.image);
                     warn!(
                         "EquirectSkybox on {entity}: {} negative or non-finite texels in {path} clamped to 0",
                         report.clamped_texels
