@@ -10,7 +10,12 @@
 //! leak lands ([`ResidentMemory`]); the file-backed pages of the test binary's code are
 //! reported beside it. Counting all pages, `static_scene_keeps_memory_flat` failed CI twice
 //! (16.5 and 26.4 kB per frame) on builds whose standalone runs grew 0.0–0.4 kB per frame,
-//! also after the tests before it in one process.
+//! also after the tests before it in one process. Counting anonymous pages, it failed a third
+//! (2026-12-21: 25.9 kB per frame over 150 frames; first half 20.6, second half 0.0, one step
+//! of 2.6 MB): a one-off step, not a leak. A steady leak's least-squares slope does not depend
+//! on how many frames are sampled; a single step's falls as one over their number (at most
+//! 1.5 · step / n, a step in the middle), so the static scene is sampled over 400 frames, where
+//! that step gives 9.7 kB per frame and a 16 kB-per-frame leak still fails.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -130,7 +135,7 @@ pub fn counts(r: &mut HeadlessRenderer) -> [usize; 4] {
 
 /// A mirror sphere, a dispersive glass sphere (spectral, 3 samples) and an absorbing water
 /// cube, each with an 8² probe, over an unlit floor: every shader variant of the material is
-/// drawn in the main view and in the other objects' captures. Stepped 150 frames after
+/// drawn in the main view and in the other objects' captures. Stepped 400 frames after
 /// warm-up, nothing grows and nothing is prepared again.
 #[test]
 fn static_scene_keeps_memory_flat() {
@@ -170,7 +175,7 @@ fn static_scene_keeps_memory_flat() {
     let (gpu, before, prepared_before) = (GpuObjectCounts::of(&r), counts(&mut r), prepared.get());
     let mut modified = 0;
     let mut samples = Vec::new();
-    for _ in 0..150 {
+    for _ in 0..400 {
         r.step(1);
         samples.push(ResidentMemory::now());
         let events = r.world().resource::<Messages<AssetEvent<RefractiveMaterial>>>();
