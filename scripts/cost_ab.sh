@@ -6,6 +6,8 @@
 # every other pair, and the summary gives per scene the median of the pairs' ratios
 # default ÷ seed. Run it on an otherwise idle machine.
 #   scripts/cost_ab.sh [PAIRS] [SCENE ...]      (default: 8 pairs of mirror_glass and glass_suzanne)
+#   BASELINE=<git revision> scripts/cost_ab.sh ...   the default method of this tree against the
+#                                                    same method built from that revision
 # Writes bench/results/cost-ab-<date>-<adapter>.csv (or -2, -3, ... beside an earlier one of
 # the day) and prints the summary.
 set -euo pipefail
@@ -16,23 +18,50 @@ shift || true
 SCENES=("$@")
 [ ${#SCENES[@]} -gt 0 ] || SCENES=(mirror_glass glass_suzanne)
 FRAMES="${FRAMES:-20}"
-cargo build --locked --all-features --example render_scene
-BIN="$CARGO_TARGET_DIR/debug/examples/render_scene"
 TMP="$(mktemp -d)"
+# The path of the render_scene executable cargo built in the current directory.
+build() {
+    cargo build "${LOCKED:---locked}" --all-features --example render_scene --message-format=json |
+        python3 -c 'import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "render_scene" and m.get("executable"):
+        print(m["executable"])'
+}
+A=seed
+if [ -n "${BASELINE:-}" ]; then
+    # The baseline's sources in a worktree (its binary reads the assets there); the shared
+    # target directory keeps the dependencies. Its package is renamed (the library keeps its
+    # name): cargo names a path package's artifacts without its path, so the baseline would
+    # otherwise overwrite this tree's and leave them looking fresh.
+    A=baseline
+    git worktree add --detach "$TMP/baseline" "$BASELINE" > /dev/null
+    trap 'git worktree remove --force "$TMP/baseline"' EXIT
+    sed -i '0,/^name = "bevy_prism"$/s//name = "bevy_prism_baseline"/' "$TMP/baseline/Cargo.toml"
+    printf '\n[lib]\nname = "bevy_prism"\n' >> "$TMP/baseline/Cargo.toml"
+    BASE_BIN="$TMP/render_scene-baseline"
+    cp "$(cd "$TMP/baseline" && LOCKED=--offline build)" "$BASE_BIN"
+fi
+BIN="$TMP/render_scene"
+cp "$(build)" "$BIN"
 ROWS="$TMP/rows.csv"
 echo "date,adapter,scene,pair,method,frame_ms,frame_ms_probes_off" > "$ROWS"
 for scene in "${SCENES[@]}"; do
     for pair in $(seq 1 "$PAIRS"); do
-        order=(seed prism)
-        [ $((pair % 2)) -eq 0 ] && order=(prism seed)
-        for technique in "${order[@]}"; do
-            "$BIN" "assets/scenes/$scene.json" --technique "$technique" --frames "$FRAMES" \
+        order=("$A" default)
+        [ $((pair % 2)) -eq 0 ] && order=(default "$A")
+        for method in "${order[@]}"; do
+            case "$method" in
+                seed) run=("$BIN" --technique seed) ;;
+                baseline) run=("$BASE_BIN" --technique prism) ;;
+                default) run=("$BIN" --technique prism) ;;
+            esac
+            "${run[@]}" "assets/scenes/$scene.json" --frames "$FRAMES" \
                 --out "$TMP/$scene.png" --json "$TMP/$scene.json" > /dev/null
-            python3 - "$TMP/$scene.json" "$scene" "$pair" "$technique" >> "$ROWS" <<'EOF'
+            python3 - "$TMP/$scene.json" "$scene" "$pair" "$method" >> "$ROWS" <<'EOF'
 import json, sys, datetime
 j = json.load(open(sys.argv[1]))
-method = "default" if sys.argv[4] == "prism" else "seed"
-print(f'{datetime.date.today()},"{j["adapter"]}",{sys.argv[2]},{sys.argv[3]},{method},'
+print(f'{datetime.date.today()},"{j["adapter"]}",{sys.argv[2]},{sys.argv[3]},{sys.argv[4]},'
       f'{j["median_frame_ms"]:.3f},{j["median_frame_ms_probes_off"]:.3f}')
 EOF
         done
@@ -50,14 +79,15 @@ cp "$ROWS" "$OUT"
 python3 - "$OUT" <<'EOF'
 import csv, statistics, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
-print(f"{rows[0]['adapter']}, frame time default ÷ seed per pair (probes updating; with probes paused)")
+a = "baseline" if any(r["method"] == "baseline" for r in rows) else "seed"
+print(f"{rows[0]['adapter']}, frame time default ÷ {a} per pair (probes updating; with probes paused)")
 for scene in dict.fromkeys(r["scene"] for r in rows):
     pairs = {}
     for r in rows:
         if r["scene"] == scene:
             pairs.setdefault(r["pair"], {})[r["method"]] = r
-    on = [float(p["default"]["frame_ms"]) / float(p["seed"]["frame_ms"]) for p in pairs.values()]
-    off = [float(p["default"]["frame_ms_probes_off"]) / float(p["seed"]["frame_ms_probes_off"]) for p in pairs.values()]
+    on = [float(p["default"]["frame_ms"]) / float(p[a]["frame_ms"]) for p in pairs.values()]
+    off = [float(p["default"]["frame_ms_probes_off"]) / float(p[a]["frame_ms_probes_off"]) for p in pairs.values()]
     print(f"{scene}: median {statistics.median(on):.3f} (range {min(on):.2f}–{max(on):.2f}, "
           f"{sum(r <= 1 for r in on)} of {len(on)} pairs ≤ 1); paused {statistics.median(off):.2f}")
 EOF

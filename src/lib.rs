@@ -96,15 +96,21 @@ pub use probe::{
     ReflectionProbe,
 };
 
+// The README's Rust blocks compile as doc tests: its quick start builds as written.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
+
 /// Everything a user needs, for `use bevy_prism::prelude::*;`.
 pub mod prelude {
     pub use crate::PrismPlugin;
+    pub use crate::bake::BakeProbe;
     pub use crate::light::{LightVolume, ProbeLight};
-    pub use crate::material::{RefractiveMaterial, UseProbe};
-    pub use crate::optics::{DispersionSampling, FresnelModel};
+    pub use crate::material::{CaptureShading, RefractiveMaterial, UseProbe};
+    pub use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
     pub use crate::probe::{
-        AutoResolution, CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate,
-        ReflectionProbe,
+        AutoResolution, BakedCubemap, CaptureBudget, LightClustering, ProbeBackground, ProbeCubemap, ProbeReady,
+        ProbeSystems, ProbeUpdate, ReflectionProbe,
     };
     pub use crate::skybox::EquirectSkybox;
 }

@@ -9,13 +9,16 @@
 //!
 //! The JSON holds the median frame time after warm-up, the same scene's median frame time with
 //! the probes paused (same run), their ratio, the adapter, the method, and with `--reference`
-//! the PSNR, SSIM and FLIP against that image, whole and inside the mirror/glass mask.
+//! the PSNR, SSIM and FLIP against that image, whole and inside the mirror/glass mask; and the
+//! speckles inside that mask (isolated outliers, `metrics::speckles`), of the image and, with
+//! `--reference`, of the reference.
 
 #[path = "../common/cli.rs"]
 mod cli;
 #[path = "../common/method_args.rs"]
 mod method_args;
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -76,13 +79,19 @@ fn run(args: Args) -> Result<(), String> {
         write_exr(&rendered.image, exr)?;
         println!("wrote {}", exr.display());
     }
-    let mut scores = String::new();
+    let mask = stage::object_mask(&scene, &assets)?;
+    let speckles = metrics::speckles(&rendered.image, &mask);
+    println!("{speckles} speckles on the objects");
+    let mut scores = format!(",\n  \"speckles_objects\": {speckles}");
     if let Some(reference) = &args.reference {
         let reference = read_exr(reference)?;
-        let mask = stage::object_mask(&scene, &assets)?;
+        let reference_speckles = metrics::speckles(&reference, &mask);
+        println!("{reference_speckles} speckles on the objects in the reference");
+        write!(scores, ",\n  \"speckles_reference\": {reference_speckles}").unwrap();
         let s = metrics::score(&reference, &rendered.image, &mask)?;
         let num = |v: f64| if v.is_finite() { format!("{v:.5}") } else { "null".into() };
-        scores = format!(
+        write!(
+            scores,
             ",\n  \"flip\": {},\n  \"flip_objects\": {},\n  \"psnr\": {},\n  \"psnr_objects\": {},\n  \"ssim\": {},\n  \"ssim_objects\": {}",
             num(s.flip),
             num(s.flip_masked),
@@ -90,7 +99,8 @@ fn run(args: Args) -> Result<(), String> {
             num(s.psnr_masked),
             num(s.ssim),
             num(s.ssim_masked)
-        );
+        )
+        .unwrap();
         println!(
             "FLIP {:.4} (objects {:.4}), PSNR {:.2} dB, SSIM {:.4}",
             s.flip, s.flip_masked, s.psnr, s.ssim

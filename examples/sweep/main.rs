@@ -1,7 +1,9 @@
 //! The speed-vs-accuracy sweep: renders every canonical scene under many methods, scores each
 //! image against the committed Mitsuba reference (`reference/images/<scene>.exr`) and writes
 //! one CSV row per (scene, method): frame-time ratio (probes on ÷ probes paused, same run) and
-//! FLIP / PSNR / SSIM, whole image and inside the mirror/glass mask.
+//! FLIP / PSNR / SSIM, whole image and inside the mirror/glass mask, and the speckles
+//! (isolated outliers, `metrics::speckles`) inside that mask, of the image and of the
+//! reference (whose noise is their floor).
 //!
 //! ```text
 //! cargo run --all-features --example sweep -- [--scenes a,b] [--frames N] [--quick]
@@ -117,7 +119,7 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     list
 }
 
-const HEADER: &str = "date,adapter,scene,method,technique,resolution,fresnel,dispersion,bounces,lookup,exit,internal_bounces,capture,faces_per_frame,frame_ms,frame_ms_probes_off,frame_time_ratio,frame_ms_baseline,cost_ratio,flip,flip_objects,psnr,psnr_objects,ssim,ssim_objects,flip_mirrors,flip_dielectrics\n";
+const HEADER: &str = "date,adapter,scene,method,technique,resolution,fresnel,dispersion,bounces,lookup,exit,internal_bounces,capture,faces_per_frame,frame_ms,frame_ms_probes_off,frame_time_ratio,frame_ms_baseline,cost_ratio,flip,flip_objects,psnr,psnr_objects,ssim,ssim_objects,flip_mirrors,flip_dielectrics,speckles_objects,speckles_reference\n";
 
 fn num(v: f64) -> String {
     if v.is_finite() {
@@ -165,6 +167,8 @@ fn run(args: Args) -> Result<(), String> {
         println!("{name}: {baseline:.1} ms/frame without mirrors and glass (baseline)");
         let masks = stage::object_masks(&scene, &assets)?;
         let mask = masks.any();
+        let reference_speckles = metrics::speckles(&reference, &mask);
+        println!("{name}: {reference_speckles} speckles on the objects in the reference");
         let by_class = |image: &_| -> Result<(f64, f64), String> {
             Ok((
                 metrics::masked_flip(&reference, image, &masks.mirrors)?,
@@ -181,8 +185,9 @@ fn run(args: Args) -> Result<(), String> {
             );
             writeln!(
                 csv,
-                "{date},Mitsuba 3.9.1 scalar_rgb,{name},Mitsuba seed 1 (noise floor),Mitsuba,,,,,,,,,,,,,,,{}",
-                score_columns(&s, fm, fd)
+                "{date},Mitsuba 3.9.1 scalar_rgb,{name},Mitsuba seed 1 (noise floor),Mitsuba,,,,,,,,,,,,,,,{},{},{reference_speckles}",
+                score_columns(&s, fm, fd),
+                metrics::speckles(&other, &mask)
             )
             .unwrap();
         }
@@ -195,8 +200,9 @@ fn run(args: Args) -> Result<(), String> {
             let s = metrics::score(&reference, &r.image, &mask)?;
             let (fm, fd) = by_class(&r.image)?;
             let ratio = r.frame_ms / r.frame_ms_probes_off;
+            let speckles = metrics::speckles(&r.image, &mask);
             println!(
-                "{name:>15} | {:<36} | {:7.1} ms ×{:5.2} of baseline, ×{:5.2} of paused | FLIP {:.4} objects {:.4} | PSNR {:5.2} | SSIM {:.4}",
+                "{name:>15} | {:<36} | {:7.1} ms ×{:5.2} of baseline, ×{:5.2} of paused | FLIP {:.4} objects {:.4} | PSNR {:5.2} | SSIM {:.4} | {speckles} speckles",
                 method.label(),
                 r.frame_ms,
                 r.frame_ms / baseline,
@@ -208,7 +214,7 @@ fn run(args: Args) -> Result<(), String> {
             );
             writeln!(
                 csv,
-                "{date},\"{}\",{name},\"{}\",{:?},{},{},{},{},{},{},{},{:?},{},{:.3},{:.3},{:.4},{:.3},{:.4},{}",
+                "{date},\"{}\",{name},\"{}\",{:?},{},{},{},{},{},{},{},{:?},{},{:.3},{:.3},{:.4},{:.3},{:.4},{},{speckles},{reference_speckles}",
                 r.adapter.replace('"', "'"),
                 method.label(),
                 method.technique,

@@ -9,6 +9,15 @@
 //! - **FLIP** (Andersson et al. 2020, "FLIP: A Difference Evaluator for Alternating Images"),
 //!   LDR-FLIP from NVIDIA's reference implementation (the `nv-flip` crate) at its default 67
 //!   pixels per degree; the mean of the error map (0: identical, 1: maximal).
+//!
+//! And two that need no reference, for what no mean error shows:
+//! - **Speckles** ([`speckles`]): isolated outliers, single pixels unlike all their
+//!   neighbours while the neighbours agree with each other (the rule and its thresholds at
+//!   [`speckle_mask`]). A path tracer's noise at 512+ samples per pixel is their floor.
+//! - **Frame change** ([`frame_change`]): how many pixels jump between two frames, and by how
+//!   much on average (flicker, when the scene is still and the camera moves slowly).
+
+use bevy::math::Vec4;
 
 use crate::headless::LinearImage;
 
@@ -154,6 +163,83 @@ pub fn ssim_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>,
         .collect())
 }
 
+/// A speckle's eight neighbours agree: on each channel their largest and smallest
+/// sRGB-encoded values differ by at most this.
+pub const SPECKLE_SPREAD: f32 = 0.1;
+
+/// A speckle is far from each of its neighbours: some channel differs by at least this
+/// (sRGB-encoded, twice [`SPECKLE_SPREAD`]: farther from every neighbour than they are from
+/// each other).
+pub const SPECKLE_GAP: f32 = 0.2;
+
+/// Largest difference over the three sRGB-encoded channels.
+fn channel_gap(a: Vec4, b: Vec4) -> f32 {
+    (0..3).map(|c| (encode(a[c]) - encode(b[c])).abs()).fold(0.0, f32::max)
+}
+
+/// Which pixels of `image` are speckles: a pixel inside `mask` whose eight neighbours are all
+/// inside the image and the mask (so an object's outline never counts), where the neighbours
+/// agree (per channel, max − min ≤ [`SPECKLE_SPREAD`]) and the pixel is far from every one of
+/// them (largest channel difference ≥ [`SPECKLE_GAP`]), all in sRGB-encoded values clamped to
+/// `[0, 1]`. A pixel on a sharp edge or in a texture has neighbours that disagree, so only a
+/// lone pixel in a smooth region counts: the dark or off-colour dots a failed lookup leaves.
+pub fn speckle_mask(image: &LinearImage, mask: &[bool]) -> Vec<bool> {
+    let (w, h) = (image.width as i64, image.height as i64);
+    let at = |x: i64, y: i64| (y * w + x) as usize;
+    let mut out = vec![false; image.pixels.len()];
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let i = at(x, y);
+            if !mask.get(i).copied().unwrap_or(false) {
+                continue;
+            }
+            let neighbours: Vec<usize> = (-1..=1)
+                .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
+                .filter(|&d| d != (0, 0))
+                .map(|(dx, dy)| at(x + dx, y + dy))
+                .collect();
+            if !neighbours.iter().all(|&j| mask.get(j).copied().unwrap_or(false)) {
+                continue;
+            }
+            let spread = (0..3)
+                .map(|c| {
+                    let v = neighbours.iter().map(|&j| encode(image.pixels[j][c]));
+                    let (lo, hi) = v.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+                    hi - lo
+                })
+                .fold(0.0, f32::max);
+            out[i] = spread <= SPECKLE_SPREAD
+                && neighbours.iter().all(|&j| channel_gap(image.pixels[i], image.pixels[j]) >= SPECKLE_GAP);
+        }
+    }
+    out
+}
+
+/// The number of speckles of `image` inside `mask` ([`speckle_mask`]).
+pub fn speckles(image: &LinearImage, mask: &[bool]) -> usize {
+    speckle_mask(image, mask).iter().filter(|s| **s).count()
+}
+
+/// How two frames differ inside `mask`: the share of its pixels whose largest sRGB-encoded
+/// channel difference is at least [`SPECKLE_GAP`] (pixels that visibly jump), and the mean of
+/// that difference (NaN, NaN for an empty mask).
+pub fn frame_change(a: &LinearImage, b: &LinearImage, mask: &[bool]) -> Result<(f64, f64), String> {
+    check_sizes(a, b)?;
+    let (mut jumps, mut sum, mut n) = (0usize, 0.0f64, 0usize);
+    for ((p, q), m) in a.pixels.iter().zip(&b.pixels).zip(mask) {
+        if *m {
+            let g = channel_gap(*p, *q);
+            jumps += (g >= SPECKLE_GAP) as usize;
+            sum += g as f64;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return Ok((f64::NAN, f64::NAN));
+    }
+    Ok((jumps as f64 / n as f64, sum / n as f64))
+}
+
 /// Per-pixel LDR-FLIP error map (row-major, values in `[0, 1]`).
 pub fn flip_map(reference: &LinearImage, test: &LinearImage) -> Result<Vec<f32>, String> {
     Ok(flip_image(reference, test)?.to_vec())
@@ -175,7 +261,6 @@ fn flip_image(reference: &LinearImage, test: &LinearImage) -> Result<nv_flip::Fl
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bevy::math::Vec4;
 
     fn image(w: u32, h: u32, f: impl Fn(u32, u32) -> f32) -> LinearImage {
         let pixels = (0..h)
@@ -244,6 +329,47 @@ mod tests {
         let white = image(64, 64, |_, _| 1.0);
         let bw = masked_mean(&flip_map(&black, &white).unwrap(), &all);
         assert!(bw > 0.9, "black vs white {bw}");
+    }
+
+    /// A lone dark pixel in a smooth ramp is a speckle; the same pixel on a checker's edge,
+    /// at the mask's border, or as part of a 2-pixel blot is not; noise below the thresholds
+    /// is not.
+    #[test]
+    fn speckles_are_lone_pixels_in_smooth_regions() {
+        let lin = |e: f32| ((e + 0.055) / 1.055).powf(2.4);
+        let ramp = |x: u32, y: u32| lin(0.5 + 0.002 * x as f32 + 0.001 * y as f32);
+        let all = vec![true; 32 * 32];
+        let mut a = image(32, 32, ramp);
+        assert_eq!(speckles(&a, &all), 0);
+        // One dark pixel, and one with a single channel off (a dispersed ray's channel).
+        a.pixels[10 * 32 + 10] = Vec4::new(0.03, 0.03, 0.03, 1.0);
+        a.pixels[20 * 32 + 20].y = 0.0;
+        let found = speckle_mask(&a, &all);
+        assert!(found[10 * 32 + 10] && found[20 * 32 + 20]);
+        assert_eq!(speckles(&a, &all), 2);
+        // Outside the mask, or next to its border: not counted.
+        let inner: Vec<bool> = (0..32 * 32).map(|i| i % 32 < 11).collect();
+        assert_eq!(speckles(&a, &inner), 0);
+        // A blot of two pixels: each has a neighbour like itself.
+        a.pixels[10 * 32 + 11] = a.pixels[10 * 32 + 10];
+        assert_eq!(speckles(&a, &all), 1);
+        // A checker: every pixel's neighbours disagree.
+        let checker = image(32, 32, |x, y| if (x + y) % 2 == 0 { 0.1 } else { 0.9 });
+        assert_eq!(speckles(&checker, &all), 0);
+        // Noise of ±0.04 (encoded) around a grey: none.
+        let noisy = image(32, 32, |x, y| lin(0.5 + 0.04 * (((x * 7 + y * 13) % 5) as f32 / 2.0 - 1.0)));
+        assert_eq!(speckles(&noisy, &all), 0);
+    }
+
+    #[test]
+    fn frame_change_counts_jumps() {
+        let lin = |e: f32| ((e + 0.055) / 1.055).powf(2.4);
+        let a = image(10, 10, |_, _| lin(0.5));
+        let b = image(10, 10, |x, _| if x == 0 { lin(0.9) } else { lin(0.55) });
+        let (jumps, mean) = frame_change(&a, &b, &[true; 100]).unwrap();
+        assert!((jumps - 0.1).abs() < 1e-9, "{jumps}");
+        assert!((mean - (0.1 * 0.4 + 0.9 * 0.05)).abs() < 1e-4, "{mean}");
+        assert!(frame_change(&a, &b, &[false; 100]).unwrap().0.is_nan());
     }
 
     #[test]

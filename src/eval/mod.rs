@@ -6,7 +6,10 @@
 //! - [`method`]: the configuration under test (technique and every knob).
 //! - [`stage`]: puts a scene on a [`HeadlessRenderer`](crate::headless::HeadlessRenderer),
 //!   calibrated so that linear pixel values match Mitsuba's, renders and times it.
-//! - [`metrics`]: PSNR, SSIM and FLIP, per image and inside an object mask.
+//! - [`metrics`]: PSNR, SSIM and FLIP, per image and inside an object mask; speckles and
+//!   frame-to-frame change, which need no reference.
+//! - [`first_scene`]: the scene a Bevy user makes first (a lit floor, a sun, the default clear
+//!   colour, a mirror and a glass ball), for the stability set.
 //!
 //! The reference renderer is `reference/render.py`; `examples/render_scene` renders one scene,
 //! `examples/sweep` renders every canonical scene under many methods and writes the
@@ -24,6 +27,7 @@
 //! println!("FLIP {:.3} (objects {:.3}), {:.1} ms", scores.flip, scores.flip_masked, rendered.frame_ms);
 //! ```
 
+pub mod first_scene;
 pub mod method;
 pub mod metrics;
 pub mod scene;

@@ -52,8 +52,10 @@ fn secant_step(t_a: f32, f_a: f32, t_b: f32, f_b: f32) -> f32 {
 }
 
 #ifdef PRISM_LINEAR_STEPS
-// optics::lookup::HIT_TOLERANCE
+// optics::lookup::HIT_TOLERANCE, MAX_JUMP_RATIO and EXTENSION_FACTOR
 const HIT_TOLERANCE: f32 = 0.03;
+const MAX_JUMP_RATIO: f32 = 2.0;
+const EXTENSION_FACTOR: f32 = 2.0;
 
 // Where the search of a ray ended: the ray parameter of its hit, or escaped.
 struct Found {
@@ -68,6 +70,24 @@ const REFINE: u32 = 2u;
 const TAIL_FAR: u32 = 3u;
 const TAIL: u32 = 4u;
 const DONE: u32 = 5u;
+// optics::lookup::crossing_holds_a_surface: the texels outside a refined crossing's two.
+const CHECK_FRONT: u32 = 6u;
+const CHECK_BACK: u32 = 7u;
+
+// optics::lookup::texel_centre: the direction of the centre of the texel `q` reads in a cube
+// of `n`² faces (symmetric in each axis: world and lookup space give the same texel).
+fn texel_centre(q: vec3<f32>, n: f32) -> vec3<f32> {
+    let a = abs(q);
+    var major = vec3(0.0, 0.0, 1.0);
+    if a.x >= a.y && a.x >= a.z {
+        major = vec3(1.0, 0.0, 0.0);
+    } else if a.y >= a.z {
+        major = vec3(0.0, 1.0, 0.0);
+    }
+    let c = q / dot(a, major);
+    let snapped = (clamp(floor((c + 1.0) * 0.5 * n), vec3(0.0), vec3(n - 1.0)) + 0.5) * 2.0 / n - 1.0;
+    return select(snapped, sign(c), major > vec3(0.5));
+}
 
 // optics::lookup::search, without the colour: where the ray from `o` (relative to the probe
 // centre) along unit `dir` hits, or escaped; a ray that is not `needed` reads nothing. The
@@ -76,15 +96,19 @@ const DONE: u32 = 5u;
 //
 // Same texels, same arithmetic, same answer as the CPU twin, step for step: at most two
 // brackets are refined (the first crossing, then the second or the bracket past the last
-// step), each as soon as the march reaches it, and the search stops at its first hit (before
-// 2026-12-16 it marched every step, then refined: the same answer). Written as one loop with one texel read per turn, because a SIMD
-// lane that has its answer leaves a loop, and the loop ends when its group's lanes have all
-// left: software rasterisers (llvmpipe) run both sides of every `if` for every lane, so a
-// search written as straight code costs every step of it on every pixel, even one whose
-// throughput needs none. Every turn advances the march, the refinement or the tail, so the
-// loop ends after at most 1 + linear + 2 (secant + 1) + 2 turns.
+// step), each as soon as the march reaches it, and the search stops at its first hit; past
+// the last linear step one more step (EXTENSION_FACTOR times the last) before the tail; a
+// refinement that ends farther than HIT_TOLERANCE from both texels reads the texel beyond
+// each (CHECK_FRONT, CHECK_BACK) to tell a grazing surface from a silhouette. Written as one
+// loop with one texel read per turn, because a SIMD lane that has its answer leaves a loop,
+// and the loop ends when its group's lanes have all left: software rasterisers (llvmpipe) run
+// both sides of every `if` for every lane, so a search written as straight code costs every
+// step of it on every pixel, even one whose throughput needs none. Every turn advances the
+// march, the refinement, the check or the tail, so the loop ends after at most
+// 1 + linear + 2 + 2 (secant + 1 + 2) + 1 turns.
 fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, needed: bool) -> Found {
     let scale = max(length(o), 1e-3);
+    let size = f32(textureDimensions(cube).x);
     var state = select(DONE, START, needed);
     var found = Found(true, 0.0);
     // The march: its step, and the last point (t, f) it reached.
@@ -102,25 +126,47 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
     var refined = 0u;
     var resume = true;
     var tail_t = 0.0;
+    var far_d = 0.0;
+    // The check of a refined crossing: its last step's t, the two texels' distances and
+    // directions (in front, behind), and the distance beyond the front one.
+    var hit_t = 0.0;
+    var d_f = 0.0;
+    var d_b = 0.0;
+    var c_f = vec3(0.0);
+    var c_b = vec3(0.0);
+    var d_ff = 0.0;
     loop {
         if state == DONE {
             break;
         }
         var t = 0.0;
         if state == MARCH {
-            let step = f32(k) / f32(#{PRISM_LINEAR_STEPS}u + 1u);
-            t = scale * step / (1.0 - step);
+            if k > #{PRISM_LINEAR_STEPS}u {
+                t = EXTENSION_FACTOR * t_a;
+            } else {
+                let step = f32(k) / f32(#{PRISM_LINEAR_STEPS}u + 1u);
+                t = scale * step / (1.0 - step);
+            }
         } else if state == REFINE {
             // Halving while the front sees the background (optics::lookup::refine).
             t = select(secant_step(bracket.x, bracket.y, bracket.z, bracket.w), 0.5 * (bracket.x + bracket.z), open);
         } else if state == TAIL {
             t = tail_t;
         }
-        // TAIL_FAR reads the surface the centre sees along `dir`.
-        let p = select(o + t * dir, dir, state == TAIL_FAR);
+        // TAIL_FAR reads the surface the centre sees along `dir`; the checks the texels
+        // beyond the crossing's.
+        var p = o + t * dir;
+        if state == TAIL_FAR {
+            p = dir;
+        } else if state == CHECK_FRONT {
+            p = 2.0 * c_f - c_b;
+        } else if state == CHECK_BACK {
+            p = 2.0 * c_b - c_f;
+        }
         let d = fetch(cube, n, p, dir).a;
         let ft = length(p) - d;
         var to_tail = false;
+        var silhouette = false;
         if state == START {
             // Start in front of the stored surface (the object's own point, excluded from its
             // probe).
@@ -153,24 +199,54 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
                 j += 1u;
             } else {
                 refined += 1u;
+                // The bracket with this step in it: in front, then behind.
+                let ends = select(vec4(t, ft, bracket.zw), vec4(bracket.xy, t, ft), ft >= 0.0);
+                let p_f = o + ends.x * dir;
+                let p_b = o + ends.z * dir;
+                d_f = length(p_f) - ends.y;
+                d_b = length(p_b) - ends.w;
                 if abs(ft) <= HIT_TOLERANCE * min(abs(d), 1e4) {
                     found = Found(is_background(d), t);
                     state = DONE;
-                } else if resume {
-                    // A silhouette: the march goes on to the next crossing.
-                    state = MARCH;
-                    to_tail = true;
+                } else if is_background(d) || is_background(d_f) || is_background(d_b) {
+                    silhouette = true;
                 } else {
-                    state = DONE;
+                    // The two texels, found 0.5 % of a texel beyond each end (away from the
+                    // other): a converged bracket's ends lie within rounding of their edge.
+                    hit_t = t;
+                    let u_f = normalize(select(dir, p_f, dot(p_f, p_f) > 1e-12));
+                    let u_b = normalize(select(dir, p_b, dot(p_b, p_b) > 1e-12));
+                    let apart = u_b - u_f;
+                    let w = select(vec3(0.0), apart * (0.01 / size) / length(apart), dot(apart, apart) > 0.0);
+                    c_f = texel_centre(u_f - w, size);
+                    c_b = texel_centre(u_b + w, size);
+                    state = CHECK_FRONT;
                 }
             }
+        } else if state == CHECK_FRONT {
+            d_ff = d;
+            state = CHECK_BACK;
+        } else if state == CHECK_BACK {
+            let front_open = is_background(d_ff);
+            let back_open = is_background(d);
+            var slope = min(d_ff - d_f, d_b - d);
+            if front_open {
+                slope = d_b - d;
+            } else if back_open {
+                slope = d_ff - d_f;
+            }
+            if !(front_open && back_open) && d_f - d_b <= MAX_JUMP_RATIO * slope {
+                found = Found(false, hit_t);
+                state = DONE;
+            } else {
+                silhouette = true;
+            }
         } else if state == TAIL_FAR {
-            let b = dot(o, dir);
-            let disc = b * b - dot(o, o) + d * d;
+            far_d = d;
             state = DONE;
-            if !is_background(d) && disc >= 0.0 {
-                tail_t = max(-b + sqrt(disc), t_a);
-                state = TAIL;
+            if !is_background(d) {
+                // One more step before the tail.
+                state = MARCH;
             }
         } else if state == TAIL {
             state = DONE;
@@ -184,10 +260,32 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
                 state = REFINE;
             }
         }
-        // Past the last step the surface the centre sees along `dir` bounds the ray (nothing
-        // if the last step is still behind an occluder, or only background lies that way).
+        if silhouette {
+            if resume {
+                // A silhouette: the march goes on to the next crossing.
+                state = MARCH;
+                to_tail = true;
+            } else {
+                state = DONE;
+            }
+        }
+        // Past the last linear step the ray goes on only while in front: one more step (once
+        // the distance along `dir` is read), then the surface the centre sees along `dir`
+        // bounds it (nothing if only background lies that way).
         if to_tail && k > #{PRISM_LINEAR_STEPS}u {
-            state = select(DONE, TAIL_FAR, f_a < 0.0);
+            if f_a >= 0.0 {
+                state = DONE;
+            } else if k == #{PRISM_LINEAR_STEPS}u + 1u {
+                state = TAIL_FAR;
+            } else {
+                let b = dot(o, dir);
+                let disc = b * b - dot(o, o) + far_d * far_d;
+                state = DONE;
+                if disc >= 0.0 {
+                    tail_t = max(-b + sqrt(disc), t_a);
+                    state = TAIL;
+                }
+            }
         }
     }
     return found;

@@ -109,6 +109,25 @@ pub trait CubeTexture {
     fn nearest(&self, dir: Vec3) -> Vec4 {
         self.sample(dir)
     }
+    /// Its faces' size in texels (the search compares the distances of neighbouring texels);
+    /// `None` for an analytic texture, which has no texels.
+    fn face_size(&self) -> Option<u32> {
+        None
+    }
+}
+
+/// The direction of the centre of the texel that `dir` reads in a cube of `size`² faces:
+/// the two minor coordinates on the face's plane snapped to the texel grid (symmetric in
+/// each axis, so world and lookup space give the same texel).
+pub fn texel_centre(dir: Vec3, size: u32) -> Vec3 {
+    let a = dir.abs();
+    let major = if a.x >= a.y && a.x >= a.z { 0 } else if a.y >= a.z { 1 } else { 2 };
+    let q = dir / a[major];
+    let n = size as f32;
+    let snap = |c: f32| (((c + 1.0) * 0.5 * n).floor().clamp(0.0, n - 1.0) + 0.5) * 2.0 / n - 1.0;
+    let mut centre = q.map(snap);
+    centre[major] = q[major].signum();
+    centre
 }
 
 /// Six square faces of texels in [layer order](crate::cubemap), bilinearly filtered within a
@@ -146,6 +165,10 @@ impl CubeTexture for CubeImage {
         let (face, u, v) = cubemap::face_uv(dir);
         let n = self.size as f32;
         self.texel(face, (u * n).floor() as i64, (v * n).floor() as i64)
+    }
+
+    fn face_size(&self) -> Option<u32> {
+        Some(self.size)
     }
 }
 
@@ -194,8 +217,23 @@ pub fn lookup(cube: &impl CubeTexture, lookup: CubeLookup, origin: Vec3, dir: Ve
 
 /// How far from the stored surface (a fraction of its distance) a refined crossing may end
 /// and still count as a hit; farther, the bracket straddled a silhouette (the ray passed
-/// behind an occluder, which the centre sees in front of what the ray meets).
+/// behind an occluder, which the centre sees in front of what the ray meets), unless the
+/// texels on either side show the same surface ([`MAX_JUMP_RATIO`]).
 pub const HIT_TOLERANCE: f32 = 0.03;
+
+/// A refined crossing that ends between two texels, farther from both than
+/// [`HIT_TOLERANCE`], still holds a surface where the stored distance jumps across it by at
+/// most this many times what it jumps across the next texel on either side: a surface seen
+/// at a grazing angle from the centre (a floor receding to the horizon) changes its distance
+/// from texel to texel by more than the tolerance, but evenly, while a silhouette is one jump
+/// between two surfaces that each change slowly.
+pub const MAX_JUMP_RATIO: f32 = 2.0;
+
+/// How far past the last linear step the march takes one more step, as a multiple of that
+/// step's ray parameter, before the tail: the last linear step leaves the last ~7° of the
+/// ray's sweep towards its direction to the tail, and from a point off the centre the tail
+/// lands short of a surface seen at a grazing angle (the far floor a mirror's rim reflects).
+pub const EXTENSION_FACTOR: f32 = 2.0;
 
 /// The search of [`CubeLookup::Search`]: the filtered texel (radiance, distance) the ray hits,
 /// or `None` if it escapes. Mirrors `march` and `radiance_found` in `lookup.wgsl` step for
@@ -203,10 +241,12 @@ pub const HIT_TOLERANCE: f32 = 0.03;
 /// ([`CubeTexture::nearest`]; a filtered distance blends the two sides of a silhouette into a
 /// surface that is not there), the hit's colour is filtered. The linear march refines each of
 /// its first two crossings as it reaches it and stops at the first that holds a surface; past
-/// the last step, the bracket up to the surface the centre sees is refined if fewer than two
-/// were. So a silhouette costs one refinement more, never one per step, and a near hit stops
-/// the march early. While the bracket's near end sees the background, a refinement step
-/// halves the bracket instead of taking the secant (see [`refine`]).
+/// the last step, if the ray is still in front and the centre sees a surface along `dir`, it
+/// takes one step to [`EXTENSION_FACTOR`] times the last, then the bracket up to the surface
+/// the centre sees is refined if fewer than two were. So a silhouette costs one refinement
+/// more, never one per step, and a near hit stops the march early. While the bracket's near
+/// end sees the background, a refinement step halves the bracket instead of taking the secant
+/// (see [`refine`]); a refined crossing is a surface by [`crossing_holds_a_surface`].
 pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, secant: u32) -> Option<Vec4> {
     let o = origin;
     let f = |t: f32| {
@@ -220,22 +260,37 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
     let (mut t_a, mut f_a, mut open_a) = (0.0, f_0.min(-1e-4), is_background(d_0));
     let hit_colour = |t: Option<f32>| t.map(|t| fetch(cube, o + t * dir, dir));
     let mut crossings = 0;
-    for k in 1..=linear {
-        let s = k as f32 / (linear + 1) as f32;
-        let t = scale * s / (1.0 - s);
+    // The distance the centre sees along `dir`, read once the linear steps are done.
+    let mut far = None;
+    for k in 1..=linear + 1 {
+        let t = if k <= linear {
+            let s = k as f32 / (linear + 1) as f32;
+            scale * s / (1.0 - s)
+        } else {
+            // Past the last step, only a ray still in front of a surface the centre sees
+            // along `dir` goes on.
+            if f_a >= 0.0 {
+                break;
+            }
+            let d_far = *far.get_or_insert_with(|| cube.nearest(dir).w);
+            if is_background(d_far) {
+                break;
+            }
+            EXTENSION_FACTOR * t_a
+        };
         let (fk, dk) = f(t);
         if fk >= 0.0 && f_a < 0.0 && crossings < 2 {
             crossings += 1;
-            if let Some(hit) = refine(&f, (t_a, f_a, open_a), (t, fk), secant) {
+            if let Some(hit) = refine(cube, &f, o, dir, (t_a, f_a, open_a), (t, fk), secant) {
                 return hit_colour(hit);
             }
         }
         (t_a, f_a, open_a) = (t, fk, is_background(dk));
     }
-    // Beyond the last step the surface the centre sees along `dir` bounds the ray (nothing if
-    // the last step is still behind an occluder, or only background lies that way).
+    // Beyond that the surface the centre sees along `dir` bounds the ray (nothing if the ray
+    // is still behind an occluder, or only background lies that way).
     if f_a < 0.0 {
-        let far = cube.nearest(dir).w;
+        let far = far.unwrap_or_else(|| cube.nearest(dir).w);
         let b = o.dot(dir);
         let disc = b * b - o.length_squared() + far * far;
         if !is_background(far) && disc >= 0.0 {
@@ -244,7 +299,7 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
             if ft < 0.0 {
                 return hit_colour((!is_background(d)).then_some(t));
             } else if crossings < 2 {
-                return hit_colour(refine(&f, (t_a, f_a, open_a), (t, ft), secant).flatten());
+                return hit_colour(refine(cube, &f, o, dir, (t_a, f_a, open_a), (t, ft), secant).flatten());
             }
         }
     }
@@ -252,8 +307,9 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
 }
 
 /// Regula falsi on the bracket `a` (in front, `f < 0`; `open`: its texel is background) to `b`
-/// (behind, `f ≥ 0`): `Some(t)` of the hit where the crossing is a surface (`Some(None)`: a
-/// background texel, the ray escapes), `None` where it is a silhouette.
+/// (behind, `f ≥ 0`) of the ray from `o` along `dir`: `Some(t)` of the hit where the crossing
+/// is a surface (`Some(None)`: a background texel, the ray escapes), `None` where it is a
+/// silhouette.
 ///
 /// Where the near end sees the background, `f` there is the background's huge stand-in
 /// distance, and the secant would land at the far end and stay there (a ray that sweeps from
@@ -261,7 +317,10 @@ pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, sec
 /// hit and escaped): such a step halves the bracket instead, until its near end is on a
 /// surface.
 fn refine(
+    cube: &impl CubeTexture,
     f: &impl Fn(f32) -> (f32, f32),
+    o: Vec3,
+    dir: Vec3,
     (mut t_a, mut f_a, mut open_a): (f32, f32, bool),
     (mut t_b, mut f_b): (f32, f32),
     secant: u32,
@@ -280,10 +339,60 @@ fn refine(
     }
     let t = step(t_a, f_a, open_a, t_b, f_b);
     let (ft, d) = f(t);
-    if ft.abs() > HIT_TOLERANCE * d.abs().min(1e4) {
+    let (front, back) = if ft >= 0.0 { ((t_a, f_a), (t, ft)) } else { ((t, ft), (t_b, f_b)) };
+    if !crossing_holds_a_surface(cube, o, dir, ft, d, front, back) {
         return None;
     }
     Some((!is_background(d)).then_some(t))
+}
+
+/// Whether a refined crossing of the ray from `o` along `dir`, whose last step read distance
+/// `d` at `f = ft` and whose bracket is `front` (`(t, f)`, in front) to `back` (behind), is
+/// a surface rather than a silhouette: within [`HIT_TOLERANCE`] of the stored surface, or
+/// between two surface texels whose distances differ by at most [`MAX_JUMP_RATIO`] times
+/// what they differ from the next texel outwards, on a side where that is not background
+/// (the last texels of a floor before its edge have only one such side). With nearest
+/// texels a crossing ends at a texel edge wherever the surface's distance changes between
+/// texels faster than the ray's: without the second test, the far floor a mirror reflects
+/// was sprinkled with escaped rays, and a dispersed ray's channels escaped one at a time.
+fn crossing_holds_a_surface(
+    cube: &impl CubeTexture,
+    o: Vec3,
+    dir: Vec3,
+    ft: f32,
+    d: f32,
+    front: (f32, f32),
+    back: (f32, f32),
+) -> bool {
+    if ft.abs() <= HIT_TOLERANCE * d.abs().min(1e4) {
+        return true;
+    }
+    let (p_f, p_b) = (o + front.0 * dir, o + back.0 * dir);
+    // The ends' distances (`f = |p| − d`).
+    let (d_f, d_b) = (p_f.length() - front.1, p_b.length() - back.1);
+    if is_background(d) || is_background(d_f) || is_background(d_b) {
+        return false;
+    }
+    // The two texels, found 0.5 % of a texel beyond each end (away from the other): a
+    // converged bracket's ends lie within rounding of the edge between their texels, and
+    // farther would cross another edge where the bracket ends near a corner.
+    let (u_f, u_b) = (towards(p_f, dir).normalize(), towards(p_b, dir).normalize());
+    let (c_f, c_b) = match cube.face_size() {
+        Some(n) => {
+            let w = (u_b - u_f).normalize_or_zero() * (0.01 / n as f32);
+            (texel_centre(u_f - w, n), texel_centre(u_b + w, n))
+        }
+        None => (u_f, u_b),
+    };
+    let d_ff = cube.nearest(2.0 * c_f - c_b).w;
+    let d_bb = cube.nearest(2.0 * c_b - c_f).w;
+    let slope = match (is_background(d_ff), is_background(d_bb)) {
+        (true, true) => return false,
+        (false, true) => d_ff - d_f,
+        (true, false) => d_b - d_bb,
+        (false, false) => (d_ff - d_f).min(d_b - d_bb),
+    };
+    d_f - d_b <= MAX_JUMP_RATIO * slope
 }
 
 /// Where the line through `(t_a, f_a)` and `(t_b, f_b)` crosses zero (`f_a < 0 ≤ f_b`).
@@ -470,6 +579,141 @@ mod tests {
         assert!(checked > 50, "{checked} rays meet the box");
         assert_eq!(missed, 0, "{missed} of {checked} rays escaped");
         assert!(worst < 0.03, "hit distance off by {worst}");
+    }
+
+    /// A 10 m floor 0.5 below the probe under an open sky, rendered into `size`² faces as a
+    /// capture would (each texel the floor point its centre sees, or the background).
+    fn floor_capture(size: u32) -> (CubeImage, impl Fn(Vec3, Vec3) -> Option<Vec3>) {
+        let hit = |o: Vec3, d: Vec3| -> Option<Vec3> {
+            if d.y >= -1e-6 {
+                return None;
+            }
+            let p = o + (-0.5 - o.y) / d.y * d;
+            (p.x.abs() <= 5.0 && p.z.abs() <= 5.0).then_some(p)
+        };
+        let n = size as usize;
+        let texels = (0..6 * n * n)
+            .map(|i| {
+                let (face, x, y) = (i / (n * n), i % n, (i / n) % n);
+                let d = cubemap::face_direction(face, (x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
+                match hit(Vec3::ZERO, d.normalize()) {
+                    Some(p) => Vec4::new(1.0, 0.0, 0.0, p.length()),
+                    None => Vec4::new(0.0, 0.0, 1.0, cubemap::BACKGROUND_DISTANCE),
+                }
+            })
+            .collect();
+        (CubeImage { size, texels }, hit)
+    }
+
+    /// The rays that speckled a user's first scene: a mirror ball of radius 0.5 (the probe at
+    /// its centre) on a 10 m floor, seen from 4 m, reflects the far floor at grazing angles.
+    /// Each ray whose floor point the centre sees, two texels or more inside the floor's edge,
+    /// finds the floor near that point, with glass's steps and a mirror's: before, the tail
+    /// past the last step fell short of the floor from the ball's rim, and a crossing at a
+    /// texel edge of the receding floor was taken for a silhouette (48 and 42 of these 1 394
+    /// rays escaped at 64², 16 and 13 of 1 450 at 128², as isolated dark pixels).
+    #[test]
+    fn rays_to_a_grazing_floor_find_it() {
+        for size in [64, 128] {
+            let (cube, hit) = floor_capture(size);
+            let texel = 4.0 / size as f32;
+            for (linear, secant) in [DEFAULT_SEARCH_STEPS, MIRROR_SEARCH_STEPS] {
+                let (mut checked, mut missed, mut worst) = (0, 0, 0.0f32);
+                let camera = Vec3::new(0.0, 1.0, 4.0);
+                for i in 0..70 {
+                    for j in 0..70 {
+                        let aim = Vec3::new(0.55 * ((i as f32 + 0.5) / 35.0 - 1.0), 0.55 * ((j as f32 + 0.5) / 35.0 - 1.0), 0.0);
+                        let view = (aim - camera).normalize();
+                        let b = camera.dot(view);
+                        let disc = b * b - camera.length_squared() + 0.25;
+                        if disc < 0.0 {
+                            continue;
+                        }
+                        let o = camera + (-b - disc.sqrt()) * view;
+                        let r = view.reflect(o.normalize());
+                        let Some(q) = hit(o, r) else { continue };
+                        let u = q.normalize();
+                        let inside = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z]
+                            .iter()
+                            .all(|e| hit(Vec3::ZERO, (u + texel * *e).normalize()).is_some());
+                        if !inside {
+                            continue;
+                        }
+                        checked += 1;
+                        match search(&cube, o, r, linear, secant) {
+                            Some(found) if found.x == 1.0 => {
+                                // The hit's distance from the centre against the floor point's.
+                                worst = worst.max((found.w - q.length()).abs() / q.length());
+                            }
+                            _ => missed += 1,
+                        }
+                    }
+                }
+                assert!(checked > 500, "{checked} rays checked");
+                assert_eq!(missed, 0, "{size}², steps ({linear}, {secant}): {missed} of {checked} rays missed the floor");
+                assert!(worst < 0.05, "{size}², steps ({linear}, {secant}): distance off by {worst}");
+            }
+        }
+    }
+
+    /// A silhouette stays one: in a room with boxes standing in it, rays from a ball about the
+    /// probe that meet a point the centre sees find that point's surface (at 128²: 28 of 1 482
+    /// rays find another, against 36 before the jump test and the step past the last; the
+    /// misses are rays that graze an edge).
+    #[test]
+    fn boxes_in_a_room_keep_their_silhouettes() {
+        let boxes = [
+            (Vec3::new(1.2, -0.2, -1.0), Vec3::splat(0.3)),
+            (Vec3::new(-1.0, 0.3, 1.3), Vec3::new(0.4, 0.2, 0.3)),
+            (Vec3::new(0.2, -0.3, 1.8), Vec3::splat(0.2)),
+        ];
+        let room = Room { half: Vec3::new(4.0, 3.0, 4.0), centre: Vec3::new(0.0, 0.0, 0.0) };
+        // The surface (0..6 the walls, 6.. a box) and distance along a ray.
+        let hit = |o: Vec3, d: Vec3| {
+            let (mut t, mut what) = room.hit(o, d);
+            for (k, (c, h)) in boxes.iter().enumerate() {
+                let inside = BoxInterior { centre: *c, rotation: Quat::IDENTITY, half: *h };
+                if let Some((tb, _)) = inside.entry(o, d)
+                    && tb > 0.0
+                    && tb < t
+                {
+                    (t, what) = (tb, 6 + k);
+                }
+            }
+            (t, what)
+        };
+        let size = 128u32;
+        let n = size as usize;
+        let texels = (0..6 * n * n)
+            .map(|i| {
+                let (face, x, y) = (i / (n * n), i % n, (i / n) % n);
+                let d = cubemap::face_direction(face, (x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
+                let (t, what) = hit(Vec3::ZERO, d.normalize());
+                Vec4::new(what as f32, 0.0, 0.0, t)
+            })
+            .collect();
+        let cube = CubeImage { size, texels };
+        let (mut checked, mut wrong) = (0, 0);
+        for i in 0..3000 {
+            let a = i as f32 * 0.731;
+            let o = 0.5 * Vec3::new(a.sin() * (a * 0.37).cos(), (a * 0.37).sin(), a.cos() * (a * 0.37).cos());
+            let d = Vec3::new((a * 2.3).cos(), (a * 1.9).sin(), (a * 1.3).cos() - 0.1).normalize();
+            if d.dot(o) < 0.0 {
+                continue;
+            }
+            let (t, what) = hit(o, d);
+            let q = o + t * d;
+            let (tc, _) = hit(Vec3::ZERO, q.normalize());
+            if (tc - q.length()).abs() > 1e-3 * q.length() {
+                continue;
+            }
+            checked += 1;
+            if search(&cube, o, d, 8, 8).is_none_or(|found| found.x as usize != what) {
+                wrong += 1;
+            }
+        }
+        assert!(checked > 1000, "{checked} rays checked");
+        assert!(wrong * 100 <= checked * 2, "{wrong} of {checked} rays found the wrong surface");
     }
 
     #[test]

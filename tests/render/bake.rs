@@ -1,5 +1,13 @@
 //! Baked probes: a converged cubemap written to KTX2 and loaded back (`BakeProbe`,
 //! `BakedCubemap`).
+//!
+//! What the tests check: a probe among six coloured boxes bakes to KTX2, Bevy's loader reads it
+//! back equal to the live faces texel for texel, and loaded into a scene without the boxes a
+//! mirror shows the six colours where predicted while the probe captures nothing; a bake of an
+//! `EveryFrame` probe whose mirror is hidden, started after six boxes were placed around it,
+//! writes the boxes (not the sky its faces last showed), also under a budget of 2 faces with the
+//! size changed in the same frame; a missing and a corrupt file leave the probe capturing live
+//! (the mirror shows the live scene).
 
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,27 @@
 //! The capture scheduler: budgets hold, no needed face starves, `OnChange` and `Once` render
 //! what they promise, unseen faces are skipped, and bounces stay deterministic.
+//!
+//! What the tests check:
+//! - 12 probes under a budget of 8 faces for 240 frames: never over budget (counted on the
+//!   cameras too), every needed face within the documented bound;
+//! - `OnChange`: nothing renders once converged; a moved box re-captures only the probe within
+//!   reach, showing the box where it now is in that frame; a new sky re-captures both;
+//! - `Once`: `ProbeReady` on the predicted frame, then not one texel changes;
+//! - a flat mirror's face behind it is never rendered (and black); where views do not tell which
+//!   faces are sampled — an orthographic camera, a `ProbeLight` on the probe — that face renders
+//!   (and shows the sky); faces larger than the whole texel budget render one per frame, alone;
+//! - spawn-order independence of the cubemaps and images of two facing mirrors under a budget
+//!   tighter than their need;
+//! - `AutoResolution` taking the predicted size (`π·D/8` from the projected box) as the camera
+//!   comes near and goes away, with not one black pixel on the sphere through each change under
+//!   a budget of one face per frame;
+//! - bad budgets, `Interval(0)` and `min > max` falling back;
+//! - 1,000 spawn/resize/despawn cycles under a budget, each set of views rendering once (views,
+//!   images, materials, GPU objects at baseline, resident memory flat);
+//! - a NaN written into a cubemap gone within one frame (reads of non-finite texels are black, so
+//!   nothing spreads);
+//! - ignored by default (`cargo test --all-features --test render -- --ignored`): two facing
+//!   perfect mirrors for 10,000 frames never brighter than the sky.
 
 use bevy::ecs::message::Messages;
 use bevy::prelude::*;

@@ -6,6 +6,12 @@
 //!   radiance, and bevy_prism and Mitsuba agree on those linear values.
 //! - Regression: each canonical scene rendered with the default method stays within the FLIP
 //!   recorded by the sweep (`reference/images/expected.json`) plus a small margin.
+//! - Convergence: more bounce frames bring the seed scene closer to the path tracer.
+//!
+//! Calibration works because the camera exposure is exactly 1, the skybox brightness is the
+//! scene's intensity and emissive objects are unlit radiance, so a pixel that sees the
+//! environment or an emitter has the same linear value in both renderers; it is checked on the
+//! colour-coded axes scene as is and with the environment turned 30°. Needs the `eval` feature.
 
 use std::path::{Path, PathBuf};
 

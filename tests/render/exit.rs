@@ -1,6 +1,28 @@
 //! Light through objects: two refracting interfaces and internal reflections, predicted pixel
 //! by pixel with exact CPU ray tracing of the geometry (`optics::exit`) and the optics
 //! module's shading model.
+//!
+//! What the tests check:
+//! - a glass ball inverts a checker wall as two-interface ray tracing predicts (2 % of pixels
+//!   off; one interface: 88 %);
+//! - a strongly dispersive ball (Abbe 5) shows each channel where tracing that channel's rays
+//!   through both surfaces puts it (none of the 84 pixels that show the dispersion wrong);
+//! - a tilted slab shifts the wall in parallel by the predicted offset;
+//! - a diamond-IOR cube reflects inside where predicted and never shows anything brighter than
+//!   what it sees;
+//! - one mesh of two glass boxes, the smaller hidden behind the larger from the exit map's
+//!   centre, shows the wall through the hidden box where tracing that box puts it, its later
+//!   exits read by direction as a mesh's are (within a pixel: 0.4 % of 842 pixels off; 25.8 %
+//!   with only the nearest surface kept in the map; 8.9 % with the later exits predicted as
+//!   searched);
+//! - stability cases (IOR 1, the eye inside a box with its trapped directions black, a grazing
+//!   rim, a flat sheet, a torus on the mesh exit map): no NaN, no black pixel;
+//! - a diamond-index cube drawn through its mesh exit map with no internal bounce, whose trapped
+//!   light shows the mean of the probe's six faces (read back) as the CPU twin
+//!   (`InnerPath::environment_mean`) predicts (on the 890 pixels where it shows; 400 of them off
+//!   with the inner ray read by direction); the same with a cubemap of your own (one colour per
+//!   face, no mips) as its environment, and with the same cubemap baked (a one-level KTX2 file
+//!   bound with `BakedCubemap`): the mean of the six faces, not the +X face's colour.
 
 use bevy::prelude::*;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};

@@ -1,5 +1,21 @@
 //! Distance-aware cubemaps: the distances stored in a probe's cubemap, and reflections and
 //! refractions found by searching them along the real ray.
+//!
+//! What the tests check:
+//! - distances read back from a box room equal the geometry's (within 2·10⁻³);
+//! - a mirror sphere resting on a checker floor reflects the floor where exact ray tracing puts
+//!   it (search: 0 % of the telling pixels off; centre lookup 4.3 %);
+//! - a mirror box's flat face reflects a checker plane as a planar mirror;
+//! - escaping rays show the sky exactly;
+//! - a mirror sphere under a finely chequered sky shows in each pixel the sky's mean over that
+//!   pixel (predicted from 6 × 6 rays traced per pixel; at least a third of the pixels differ
+//!   from their centre ray's cell by over 0.2, so a lookup of one texel per pixel fails);
+//! - a flat mirror shows a box in front of it wherever its reflected rays meet the box, also
+//!   where they pass over the sky as the probe centre sees it before a march step lands behind
+//!   the box (`rays_that_sweep_from_the_sky_onto_a_box_find_it`: 0 of 539 pixels off; 44, 8.2 %,
+//!   with plain secant steps), and the rest of the mirror shows the sky;
+//! - searches stay finite with no black texel (probe centre inside a wall, grazing rays on a
+//!   mirror floor, silhouettes).
 
 use bevy::prelude::*;
 use bevy_prism::cubemap::{self, BACKGROUND_DISTANCE};

@@ -18,4 +18,6 @@ mod probe_lifecycle;
 mod refraction;
 mod showcase;
 mod skybox;
+#[cfg(feature = "eval")]
+mod speckles;
 mod stability;

@@ -16,6 +16,12 @@
 //! on how many frames are sampled; a single step's falls as one over their number (at most
 //! 1.5 · step / n, a step in the middle), so the static scene is sampled over 400 frames, where
 //! that step gives 9.7 kB per frame and a 16 kB-per-frame leak still fails.
+//!
+//! What the tests check: a static scene with refractive objects and probes (anonymous resident
+//! memory flat within 16 kB/frame over 400 frames, GPU objects and asset counts unchanged, zero
+//! material or image re-preparations), and probe-object churn, each probe's views rendering
+//! before they are replaced (every count back to baseline, resident memory flat). With the old
+//! uniform branch put back in the shader, the static test fails (measured: 10.9 MB per frame).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};

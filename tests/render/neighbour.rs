@@ -1,6 +1,12 @@
 //! Neighbours: a mirror's image of a glass sphere beside it, traced through the sphere's exact
 //! shape from the mirror's surface (`optics::neighbour`), predicted pixel by pixel with CPU
 //! ray tracing of the geometry.
+//!
+//! What the tests check: a mirror sphere shows the glass ball beside it (between it and a
+//! checker wall) as CPU ray tracing from the mirror's surface through the ball predicts: of the
+//! 65 pixels where that differs from the ball as the mirror's centre saw it, none is off with
+//! `trace_neighbour` and 47 without; a turned glass box and a mirror as neighbours (and glass
+//! tracing glass) leave no NaN or black pixel, with the mirror drawn.
 
 use bevy::prelude::*;
 use bevy_prism::headless::LinearImage;

@@ -1,4 +1,18 @@
 //! What probes capture, and what mirrors show of it.
+//!
+//! What the tests check:
+//! - a red cube in every probe face and in the mirror sphere's reflection (per pixel), and the
+//!   colour and orientation of all six faces;
+//! - the scene skybox in the captures;
+//! - a directional light lighting a capture (Lambert's `albedo·E/π` at the camera's exposure),
+//!   and a point light lighting a capture with the plugin's CPU light clustering and with Bevy's
+//!   GPU clustering (`albedo·Φ/(4π d²)/π` with Bevy's range falloff);
+//! - a shadowed sun's shadow in the captures of a probe with `shadows`, and none (the floor lit
+//!   as Lambert predicts) in those of a probe without;
+//! - self-exclusion, a moved probe, one probe shared by two objects (`UseProbe`);
+//! - the nested-reflection sequence of two facing mirrors and its independence of spawn order;
+//! - capture shading: captures draw the simplified copies, other views the materials, and
+//!   `CaptureShading::Full` the materials everywhere.
 
 use bevy::prelude::*;
 use bevy_prism::cubemap::{face_direction, face_uv};

@@ -1,5 +1,11 @@
 //! Probe life cycle: bad settings never panic or break the rest of the scene, and despawned
 //! probes give back every view and image.
+//!
+//! What the tests check: bad probe settings (disabled or clamped, no panic, a good probe beside
+//! them still captures); 200 probes spawned and despawned with views and images returning to
+//! baseline; an edit of a material shared by two balls of different probes shows on both; a
+//! material with a cubemap of your own shared by a ball under a probe and one under none keeps
+//! that cubemap on the second, in either spawn order.
 
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;

@@ -1,5 +1,9 @@
 //! What a glass sphere shows: refraction, Fresnel weighting and dispersion, predicted pixel
 //! by pixel with the optics module's CPU shading model.
+//!
+//! What the tests check: a glass sphere over coloured quadrants (displaced and inverted, per
+//! pixel), the Fresnel rim, the red/blue separation of an edge through a dispersive sphere,
+//! spectral dispersion, Beer–Lambert absorption.
 
 use bevy::prelude::*;
 use bevy_prism::optics::{self, DispersionSampling, FresnelModel};

@@ -1,6 +1,8 @@
 //! Smoke test of the showcase scene (`examples/showcase/scene.rs`, the code the example's
 //! `--headless` mode runs): it renders something that is neither blank nor uniform, the mirror
 //! and glass objects differ from the plain sky behind them, and two skies give two images.
+//!
+//! A missing glTF model falls back to a sphere.
 
 #[path = "../../examples/showcase/scene.rs"]
 #[allow(dead_code)]

@@ -1,4 +1,9 @@
 //! Equirectangular skyboxes: the camera's sky, and so the probes' background.
+//!
+//! What the tests check: an axis-coded equirectangular sky lands on the right probe faces;
+//! switching skies at runtime updates the probes; a uniform sky lights a matte sphere as Lambert
+//! predicts (through the GPU filter); the shipped `sky.exr` loads with its 11 negative texels
+//! clamped; a missing or a corrupt file keeps the scene running.
 
 use bevy::asset::RenderAssetUsages;
 use bevy::camera::Exposure;

@@ -1,6 +1,20 @@
 //! Where approximations break: IOR 1, grazing and normal incidence, total internal reflection
 //! with the eye inside, broken normals, extreme indices, bad values, feedback between
 //! refractive probes. Every readback is checked for NaN/Inf and unexpected black texels.
+//!
+//! What the tests check (each readback counted for NaN/Inf and black texels): IOR 1 is
+//! invisible; normal incidence (4 %) and a 89.9° grazing view; the eye inside glass (total
+//! internal reflection); zero and NaN mesh normals; IOR 1.0001 and 3.0, Abbe number 5;
+//! out-of-range material values clamped, a sphere exit with a NaN radius falling back to `Auto`;
+//! two refractive probes feeding back for 300 frames; images of your own that are not cube
+//! textures as a material's `environment` (an equirectangular image, six layers without a cube
+//! view, a missing file): the app keeps running, the box beside shows its colour, the balls
+//! render black, and the six layers given a cube view are put back (that ball then shows the
+//! cubemap's colour); meshes kept on the GPU only (a torus asking for its exit map, a ball
+//! spawned after its mesh was extracted) refract at one interface as predicted instead of
+//! panicking; a material whose probe is despawned lets go of its cubemap, sky and slot (also
+//! once a new probe takes the slot); a scene camera's flat (2D) skybox is not bound as the
+//! probes' sky (the glass shows the clear colour, the box beside its own).
 
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
