@@ -19,15 +19,18 @@ SCENES=("$@")
 [ ${#SCENES[@]} -gt 0 ] || SCENES=(mirror_glass glass_suzanne)
 FRAMES="${FRAMES:-20}"
 TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
 # The path of the render_scene executable cargo built in the current directory.
 build() {
-    cargo build "${LOCKED:---locked}" --all-features --example render_scene --message-format=json |
+    cargo build "${LOCKED:---locked}" --all-features --example render_scene --message-format=json-render-diagnostics |
         python3 -c 'import json, sys
 for line in sys.stdin:
     m = json.loads(line)
     if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "render_scene" and m.get("executable"):
         print(m["executable"])'
 }
+BIN="$TMP/render_scene"
+cp "$(build)" "$BIN"
 A=seed
 if [ -n "${BASELINE:-}" ]; then
     # The baseline's sources in a worktree (its binary reads the assets there); the shared
@@ -36,14 +39,15 @@ if [ -n "${BASELINE:-}" ]; then
     # otherwise overwrite this tree's and leave them looking fresh.
     A=baseline
     git worktree add --detach "$TMP/baseline" "$BASELINE" > /dev/null
-    trap 'git worktree remove --force "$TMP/baseline"' EXIT
+    trap 'git worktree remove --force "$TMP/baseline"; rm -rf "$TMP"' EXIT
     sed -i '0,/^name = "bevy_prism"$/s//name = "bevy_prism_baseline"/' "$TMP/baseline/Cargo.toml"
-    printf '\n[lib]\nname = "bevy_prism"\n' >> "$TMP/baseline/Cargo.toml"
+    grep -q '^\[lib\]' "$TMP/baseline/Cargo.toml" || printf '\n[lib]\nname = "bevy_prism"\n' >> "$TMP/baseline/Cargo.toml"
+    # The renamed package changes its lock file's root entry: fetch what the baseline's lock
+    # names, then build it offline.
+    (cd "$TMP/baseline" && cargo fetch -q)
     BASE_BIN="$TMP/render_scene-baseline"
     cp "$(cd "$TMP/baseline" && LOCKED=--offline build)" "$BASE_BIN"
 fi
-BIN="$TMP/render_scene"
-cp "$(build)" "$BIN"
 ROWS="$TMP/rows.csv"
 echo "date,adapter,scene,pair,method,frame_ms,frame_ms_probes_off" > "$ROWS"
 for scene in "${SCENES[@]}"; do

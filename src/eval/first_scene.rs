@@ -21,7 +21,7 @@ pub const GLASS_CENTRE: Vec3 = Vec3::new(0.75, 0.5, 0.0);
 pub const RADIUS: f32 = 0.5;
 /// What the camera looks at, and orbits about.
 pub const TARGET: Vec3 = Vec3::new(0.0, 0.5, 0.0);
-/// The camera's distance from [`TARGET`] and height above the floor.
+/// The camera's distance from [`TARGET`].
 pub const CAMERA_DISTANCE: f32 = 4.0;
 /// The camera's height above the floor.
 pub const CAMERA_HEIGHT: f32 = 1.5;

@@ -16,8 +16,12 @@
 //!
 //! The linear steps are uniform in `s ∈ (0, 1)` with `t = L·s/(1 − s)`, `L = |o|`: the
 //! direction `p̂(t)` sweeps from `ô` towards `R` in steps that are roughly uniform in angle,
-//! whatever the distances. Past the last step, the surface the centre sees along `R` at
-//! distance `D` bounds the search: `|o + t·R| = D`. A ray that crosses no stored surface, or
+//! whatever the distances. Past the last step a ray still in front takes one more step, at
+//! twice its `t` ([`EXTENSION_FACTOR`]), and then the surface the centre sees along `R` at
+//! distance `D` bounds the search: `|o + t·R| = D`. With nearest texels a crossing of a
+//! surface seen at a grazing angle ends between two texels whose distances differ by more than
+//! [`HIT_TOLERANCE`]; it still holds a surface where that jump is like its neighbours'
+//! ([`MAX_JUMP_RATIO`]). A ray that crosses no stored surface, or
 //! ends on a background texel, has escaped: it takes the background in direction `R` (exact
 //! for a background at infinity), which the caller supplies.
 //!
@@ -39,8 +43,10 @@ pub enum CubeLookup {
     /// near the object).
     Centre,
     /// Search the distance map along the ray: `linear_steps` fetches to bracket the hit (plus
-    /// two past the last step), then `secant_steps + 1` to refine it, twice where the first
-    /// bracket straddles a silhouette. Both at most [`MAX_SEARCH_STEPS`].
+    /// up to three past the last step: the distance along the ray, one more step, the tail),
+    /// then `secant_steps + 1` to refine it (and two more where the refined crossing is
+    /// checked against its neighbours), twice where the first bracket straddles a silhouette.
+    /// Both at most [`MAX_SEARCH_STEPS`].
     Search {
         /// Linear steps (bracketing).
         linear_steps: u32,
