@@ -38,11 +38,16 @@ fn is_background(distance: f32) -> bool {
     return !(distance < 32752.0);
 }
 
+// optics::lookup::towards: the direction from the probe centre to `p`, or `dir` where `p` is
+// the centre.
+fn towards(p: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
+    return select(dir, p, dot(p, p) > 1e-12);
+}
+
 // The filtered texel (rgb radiance, a distance) at `p` relative to the probe centre, or
 // along `dir` where `p` is the centre.
 fn fetch(cube: texture_cube<f32>, s: sampler, p: vec3<f32>, dir: vec3<f32>) -> vec4<f32> {
-    let q = select(dir, p, dot(p, p) > 1e-12);
-    return textureSampleLevel(cube, s, lookup_direction(q), 0.0);
+    return textureSampleLevel(cube, s, lookup_direction(towards(p, dir)), 0.0);
 }
 
 // Where the line through (t_a, f_a) and (t_b, f_b) crosses zero.
@@ -75,7 +80,8 @@ const CHECK_FRONT: u32 = 6u;
 const CHECK_BACK: u32 = 7u;
 
 // optics::lookup::texel_centre: the direction of the centre of the texel `q` reads in a cube
-// of `n`² faces (symmetric in each axis: world and lookup space give the same texel).
+// of `n`² faces, snapped on the face's plane (symmetric in each axis: world and lookup space
+// give the same texel).
 fn texel_centre(q: vec3<f32>, n: f32) -> vec3<f32> {
     let a = abs(q);
     var major = vec3(0.0, 0.0, 1.0);
@@ -214,8 +220,8 @@ fn march(cube: texture_cube<f32>, n: sampler, o: vec3<f32>, dir: vec3<f32>, need
                     // The two texels, found 0.5 % of a texel beyond each end (away from the
                     // other): a converged bracket's ends lie within rounding of their edge.
                     hit_t = t;
-                    let u_f = normalize(select(dir, p_f, dot(p_f, p_f) > 1e-12));
-                    let u_b = normalize(select(dir, p_b, dot(p_b, p_b) > 1e-12));
+                    let u_f = normalize(towards(p_f, dir));
+                    let u_b = normalize(towards(p_b, dir));
                     let apart = u_b - u_f;
                     let w = select(vec3(0.0), apart * (0.01 / size) / length(apart), dot(apart, apart) > 0.0);
                     c_f = texel_centre(u_f - w, size);

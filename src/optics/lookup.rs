@@ -122,18 +122,14 @@ pub trait CubeTexture {
     }
 }
 
-/// The direction of the centre of the texel that `dir` reads in a cube of `size`² faces:
-/// the two minor coordinates on the face's plane snapped to the texel grid (symmetric in
-/// each axis, so world and lookup space give the same texel).
-pub fn texel_centre(dir: Vec3, size: u32) -> Vec3 {
-    let a = dir.abs();
-    let major = if a.x >= a.y && a.x >= a.z { 0 } else if a.y >= a.z { 1 } else { 2 };
-    let q = dir / a[major];
+/// The direction of the centre of the texel that `dir` reads in a cube of `size`² faces (the
+/// texel [`CubeImage::nearest`] reads; `texel_centre` in `lookup.wgsl` snaps the same way on
+/// the face's plane).
+fn texel_centre(dir: Vec3, size: u32) -> Vec3 {
+    let (face, u, v) = cubemap::face_uv(dir);
     let n = size as f32;
-    let snap = |c: f32| (((c + 1.0) * 0.5 * n).floor().clamp(0.0, n - 1.0) + 0.5) * 2.0 / n - 1.0;
-    let mut centre = q.map(snap);
-    centre[major] = q[major].signum();
-    centre
+    let centre = |c: f32| ((c * n).floor().clamp(0.0, n - 1.0) + 0.5) / n;
+    cubemap::face_direction(face, centre(u), centre(v))
 }
 
 /// Six square faces of texels in [layer order](crate::cubemap), bilinearly filtered within a
