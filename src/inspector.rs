@@ -15,7 +15,7 @@
 //! use bevy_prism::inspector::PrismInspectorPlugin;
 //! use bevy_prism::PrismPlugin;
 //!
-//! App::new().add_plugins((DefaultPlugins, PrismPlugin, PrismInspectorPlugin)).run();
+//! App::new().add_plugins((DefaultPlugins, PrismPlugin::default(), PrismInspectorPlugin)).run();
 //! ```
 
 use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};

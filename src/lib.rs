@@ -40,39 +40,47 @@
 //!
 //! ## How it works
 //!
-//! The data path reads in one direction, one module per step:
+//! The data path reads in one direction:
 //!
-//! 1. [`probe`]: a [`ReflectionProbe`] component gets six capture cameras (one per cube face,
-//!    oriented by the [`cubemap`] conventions) that follow the entity's position, and six HDR
-//!    face images they render into. The probe's own entity and its descendants are removed
-//!    from its own captures. Which faces render each frame is decided by their update mode,
-//!    by how much of what the cameras see samples them, and by the budget. In the render
-//!    world, after every capture view of the frame has
+//! 1. **Probe → captures.** A [`ReflectionProbe`] gets six capture cameras (one per cube face,
+//!    oriented by the [`cubemap`] conventions; they carry [`ProbeFaceCamera`]) that follow the
+//!    entity's position, and six HDR face images they render into. The probe's own entity and
+//!    its descendants are left out of its captures. Which faces render each frame is decided by
+//!    their [`ProbeUpdate`] mode, by how much of what the cameras see samples them, and by the
+//!    [`CaptureBudget`].
+//! 2. **Captures → cubemap.** In the render world, after every capture view of the frame has
 //!    rendered and before any other camera renders, each face's distances are written into its
-//!    alpha and the face images are copied into the probe's cubemap ([`ProbeCubemap`]).
-//! 2. [`material`]: a [`RefractiveMaterial`] on the probe entity (or on its descendants, or on
-//!    an entity that names the probe with [`UseProbe`]) is bound to that cubemap and reflects
-//!    and refracts it; [`optics`] holds the CPU twin of every formula its shaders use.
+//!    alpha and the faces are copied into the probe's cubemap ([`ProbeCubemap`]).
+//! 3. **Cubemap → material.** A [`RefractiveMaterial`] on the probe entity (or on its
+//!    descendants, or on an entity that names the probe with [`UseProbe`]) is bound to that
+//!    cubemap and reflects and refracts it, searching the cubemap's distances along each ray.
+//! 4. **Cubemap → Bevy's lights.** A [`ProbeLight`] on a probe makes its cubemap a Bevy
+//!    reflection probe, so `StandardMaterial` meshes in its volume reflect the live scene
+//!    (filtered by Bevy's GGX filter only on the frame after the cubemap changed).
 //!
-//! 3. [`light`]: a [`ProbeLight`] on a probe makes its cubemap a Bevy reflection probe, so
-//!    `StandardMaterial` meshes in its volume reflect the live scene (filtered by Bevy's GGX
-//!    filter only on the frame after the cubemap changed).
-//!
-//! [`skybox`] turns equirectangular HDR images into cubemaps for Bevy's `Skybox` (and so for
-//! the probes' backgrounds).
+//! [`EquirectSkybox`] turns equirectangular HDR images into cubemaps for Bevy's `Skybox` (and
+//! so for the probes' backgrounds); [`BakeProbe`] writes a probe's cubemap to a KTX2 file that
+//! [`BakedCubemap`] loads back.
 //!
 //! Because captures read cubemaps that are only written between the captures and the main
 //! views, every capture in frame *t* sees the other probes as they were at the end of frame
 //! *t − 1*, whatever the spawn or camera order, and the main view sees frame *t*.
 //!
 //! ## Features
-//! - `headless`: `headless`, a windowless render harness with GPU readback (the tests,
-//!   examples and benchmarks use it);
-//! - `eval` (implies `headless`): `eval`, the measuring instrument against a Mitsuba 3 path
-//!   tracer: scene files both render, image metrics (PSNR, SSIM, FLIP) and frame timings;
-//! - `inspector`: `inspector`, a live egui panel for probes and materials.
+//! - `ktx2` (default): Bevy's KTX2 loader, to load baked probes ([`BakedCubemap`]);
+//! - `exr`, `hdr`: Bevy's EXR and Radiance HDR loaders, for [`EquirectSkybox`] files;
+//! - `inspector`: a live egui panel for probes and materials;
+//! - `headless`: a windowless render harness with GPU readback (the tests and tools use it);
+//! - `eval` (implies `headless`): the measuring instrument against a Mitsuba 3 path tracer:
+//!   scene files both render, image metrics (PSNR, SSIM, FLIP) and frame timings.
 
-pub mod bake;
+#![warn(missing_docs)]
+// Bevy systems take one parameter per resource and query, and their queries are long types.
+#![allow(clippy::too_many_arguments, clippy::type_complexity)]
+// `!(x > 0.0)` is meant where it stands: a NaN must take the branch a valid value would not.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+mod bake;
 pub mod cubemap;
 #[cfg(feature = "eval")]
 pub mod eval;
@@ -80,51 +88,78 @@ pub mod eval;
 pub mod headless;
 #[cfg(feature = "inspector")]
 pub mod inspector;
-pub mod light;
-pub mod material;
+mod light;
+mod material;
+#[doc(hidden)]
 pub mod optics;
-pub mod probe;
-pub mod skybox;
+mod probe;
+mod skybox;
 
 use bevy::prelude::*;
 
-pub use light::{LightVolume, ProbeLight};
-pub use material::{RefractiveMaterial, UseProbe};
-pub use optics::{DispersionSampling, FresnelModel};
-pub use probe::{
-    AutoResolution, CaptureBudget, ProbeBackground, ProbeCubemap, ProbeReady, ProbeSystems, ProbeUpdate,
-    ReflectionProbe,
-};
+pub use api::*;
+
+pub use light::{LightStats, environment_light};
+pub use material::{DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, check_cube_texture};
+pub use probe::{ProbeSampler, ProbeSchedule, ProbeSky, ProbeStats, RecaptureProbes};
+pub use skybox::{ConversionReport, EquirectSkyboxCubemap, MAX_FACE_SIZE, equirect_to_cubemap};
+
+/// What the prelude holds, listed once: the root re-exports it too.
+mod api {
+    pub use crate::bake::{BakeProbe, ProbeBaked};
+    pub use crate::light::{LightVolume, ProbeLight};
+    pub use crate::material::{CaptureShading, RefractiveMaterial, UseProbe};
+    pub use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
+    pub use crate::probe::{
+        AutoResolution, BakedCubemap, CaptureBudget, LightClustering, ProbeBackground, ProbeCubemap,
+        ProbeFaceCamera, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
+    };
+    pub use crate::skybox::EquirectSkybox;
+}
+
+/// Everything a user needs, for `use bevy_prism::prelude::*;`.
+pub mod prelude {
+    pub use crate::PrismPlugin;
+    pub use crate::api::*;
+}
+
+/// What the crate's own tests, examples and tools reach of its internals. Not API: it may
+/// change in any release.
+#[doc(hidden)]
+pub mod internal {
+    pub use crate::bake::{ktx2_cubemap, read_ktx2};
+    pub use crate::material::{CAPTURE_MIRROR_SEARCH, MaterialBinding};
+    pub use crate::probe::{DEMAND_GAIN, check_cubemap};
+    pub use crate::skybox::equirect_uv;
+}
 
 // The README's Rust blocks compile as doc tests: its quick start builds as written.
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 pub struct ReadmeDoctests;
 
-/// Everything a user needs, for `use bevy_prism::prelude::*;`.
-pub mod prelude {
-    pub use crate::PrismPlugin;
-    pub use crate::bake::BakeProbe;
-    pub use crate::light::{LightVolume, ProbeLight};
-    pub use crate::material::{CaptureShading, RefractiveMaterial, UseProbe};
-    pub use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
-    pub use crate::probe::{
-        AutoResolution, BakedCubemap, CaptureBudget, LightClustering, ProbeBackground, ProbeCubemap, ProbeReady,
-        ProbeSystems, ProbeUpdate, ReflectionProbe,
-    };
-    pub use crate::skybox::EquirectSkybox;
-}
-
-/// Adds reflection probes and the refractive material. Add it after `DefaultPlugins`.
+/// Adds reflection probes, the refractive material, probe lights, baking and HDRI skies. Add
+/// it after `DefaultPlugins`.
 ///
-/// It also has Bevy cluster lights on the CPU: Bevy's GPU clusterer runs five passes in every
-/// camera view, and each probe adds six views (see [`probe::LightClustering`] to keep it).
-#[derive(Default)]
-pub struct PrismPlugin;
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_prism::prelude::*;
+/// App::new()
+///     .add_plugins((DefaultPlugins, PrismPlugin { light_clustering: LightClustering::Gpu }))
+///     .run();
+/// ```
+#[derive(Clone, Debug, Default)]
+pub struct PrismPlugin {
+    /// How Bevy clusters lights, for every view of the app. This changes Bevy's own
+    /// `GlobalClusterSettings` at startup: the default, [`LightClustering::Cpu`], turns Bevy's
+    /// GPU light clustering off, because it runs five passes in every camera view and each probe
+    /// adds six views.
+    pub light_clustering: LightClustering,
+}
 
 impl Plugin for PrismPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins((
+        app.insert_resource(self.light_clustering).add_plugins((
             probe::ProbePlugin,
             material::RefractiveMaterialPlugin,
             light::ProbeLightPlugin,

@@ -1,9 +1,10 @@
 //! The showcase: the seed report's scene with every feature of the crate.
 //!
 //! ```text
-//! cargo run --release --example showcase --features inspector   # a window, with the live UI
-//! cargo run --example showcase -- --headless --frames 8 --screenshot out.png [--sky sunset] [--size 512]
-//! cargo run --example showcase --features inspector -- --frames 60 --screenshot window.png  # window capture
+//! cargo run --example showcase --features headless,inspector   # a window, with the live UI
+//! cargo run --example showcase --features headless             # a window, no UI
+//! cargo run --example showcase --features headless -- --headless --frames 8 --screenshot out.png [--sky sunset] [--size 512]
+//! cargo run --example showcase --features headless,inspector -- --frames 60 --screenshot window.png  # window capture
 //! ```
 //!
 //! Controls (window): WASD move, Q/E down/up, right mouse button + drag to look, scroll to zoom
@@ -91,7 +92,7 @@ fn windowed(args: &Args) -> ExitCode {
             primary_window: Some(Window { title: "bevy_prism showcase".into(), ..default() }),
             ..default()
         }),
-        PrismPlugin,
+        PrismPlugin::default(),
         scene::plugin,
     ))
     .insert_resource(SkyChoice(sky));
@@ -166,6 +167,7 @@ fn fly_camera(
 }
 
 /// Sky switching, probe and rotation toggles, screenshots.
+#[allow(clippy::too_many_arguments)] // a Bevy system: one parameter per resource it uses
 fn keys(
     mut commands: Commands,
     keys: Res<ButtonInput<KeyCode>>,

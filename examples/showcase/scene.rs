@@ -6,7 +6,7 @@
 //!
 //! Shared by the showcase example (windowed and `--headless`) and its smoke test.
 
-#[path = "../common/checker.rs"]
+#[path = "../tools/common/checker.rs"]
 mod checker;
 
 use bevy::asset::LoadState;

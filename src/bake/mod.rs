@@ -24,13 +24,15 @@ use crate::probe::{
     WholeCubemapRead,
 };
 
-/// On a [`ReflectionProbe`]: write its cubemap to `path` as KTX2 once it is captured (see the
-/// module docs); a [`ProbeBaked`] message follows.
+/// On a [`ReflectionProbe`]: write its cubemap to `path` (a file path, directories created)
+/// as an uncompressed `Rgba16Float` KTX2 cube once every face has rendered since the bake was
+/// asked for (for a `Once` probe: once it has converged); a [`ProbeBaked`] message follows and
+/// the component is removed.
 ///
 /// ```no_run
 /// # use bevy::prelude::*;
 /// # use bevy_prism::prelude::*;
-/// # use bevy_prism::bake::BakeProbe;
+/// # use bevy_prism::BakeProbe;
 /// fn spawn(mut commands: Commands) {
 ///     commands.spawn((
 ///         ReflectionProbe { update: ProbeUpdate::Once, ..default() },

@@ -5,7 +5,7 @@
 //! The floor recedes to its edge at grazing angles as each probe sees it, which is where a
 //! distance search is weakest, and nothing here has a Mitsuba reference: it is scored by
 //! [`speckles`](super::metrics::speckles) and [`frame_change`](super::metrics::frame_change)
-//! (`examples/stability.rs`, and a render test at a smaller size).
+//! (`examples/tools/stability.rs`, and a render test at a smaller size).
 
 use bevy::prelude::*;
 
@@ -83,13 +83,25 @@ impl FirstScene {
         world.spawn((Mesh3d(floor), MeshMaterial3d(white)));
         world.spawn((Mesh3d(cuboid), MeshMaterial3d(red), Transform::from_xyz(0.0, 0.5, -1.5)));
         world.spawn((
-            DirectionalLight { illuminance: light_consts::lux::OVERCAST_DAY, shadow_maps_enabled: true, ..default() },
+            DirectionalLight {
+                illuminance: light_consts::lux::OVERCAST_DAY,
+                shadow_maps_enabled: true,
+                ..default()
+            },
             Transform::from_xyz(4.0, 8.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
         ));
-        let probe = ReflectionProbe { resolution: self.resolution.unwrap_or(ReflectionProbe::default().resolution), ..default() };
+        let probe = ReflectionProbe {
+            resolution: self.resolution.unwrap_or(ReflectionProbe::default().resolution),
+            ..default()
+        };
         let probes = [(mirror, MIRROR_CENTRE), (glass, GLASS_CENTRE)].map(|(material, centre)| {
             world
-                .spawn((Mesh3d(ball.clone()), MeshMaterial3d(material), probe.clone(), Transform::from_translation(centre)))
+                .spawn((
+                    Mesh3d(ball.clone()),
+                    MeshMaterial3d(material),
+                    probe.clone(),
+                    Transform::from_translation(centre),
+                ))
                 .id()
         });
         let camera = r.main_camera();
@@ -110,7 +122,11 @@ impl FirstScene {
             (0..w * h)
                 .map(|i| {
                     let (x, y) = ((i % w) as f32 + 0.5, (i / w) as f32 + 0.5);
-                    let local = Vec3::new((2.0 * x / w as f32 - 1.0) * tan * aspect, (1.0 - 2.0 * y / h as f32) * tan, -1.0);
+                    let local = Vec3::new(
+                        (2.0 * x / w as f32 - 1.0) * tan * aspect,
+                        (1.0 - 2.0 * y / h as f32) * tan,
+                        -1.0,
+                    );
                     let d = (camera.rotation * local).normalize();
                     let oc = camera.translation - centre;
                     let b = oc.dot(d);

@@ -204,7 +204,8 @@ pub fn speckle_mask(image: &LinearImage, mask: &[bool]) -> Vec<bool> {
             let spread = (0..3)
                 .map(|c| {
                     let v = neighbours.iter().map(|&j| encode(image.pixels[j][c]));
-                    let (lo, hi) = v.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+                    let (lo, hi) =
+                        v.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
                     hi - lo
                 })
                 .fold(0.0, f32::max);

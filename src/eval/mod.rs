@@ -11,8 +11,8 @@
 //! - [`first_scene`]: the scene a Bevy user makes first (a lit floor, a sun, the default clear
 //!   colour, a mirror and a glass ball), for the stability set.
 //!
-//! The reference renderer is `reference/render.py`; `examples/render_scene` renders one scene,
-//! `examples/sweep` renders every canonical scene under many methods and writes the
+//! The reference renderer is `reference/render.py`; `examples/tools/render_scene.rs` renders
+//! one scene, `examples/tools/sweep.rs` renders every canonical scene under many methods and writes the
 //! speed-vs-accuracy table.
 //!
 //! ```no_run

@@ -170,7 +170,7 @@ impl HeadlessRenderer {
                 ..default()
             });
         }
-        app.add_plugins((plugins, PrismPlugin))
+        app.add_plugins((plugins, PrismPlugin::default()))
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));
         setup(&mut app);
         while app.plugins_state() == PluginsState::Adding {

@@ -155,7 +155,7 @@ pub(super) fn filtered_light(
 /// (or a `LightProbe`) and spawn the returned bundle, an entity that runs the filter pass on
 /// the next frame and then despawns itself. `cube` is a square cube image of `size`² faces,
 /// `size` a power of two (otherwise an error). What
-/// [`EquirectSkybox::environment_light`](crate::skybox::EquirectSkybox::environment_light)
+/// [`EquirectSkybox::environment_light`](crate::EquirectSkybox::environment_light)
 /// uses.
 ///
 /// ```
@@ -169,7 +169,7 @@ pub(super) fn filtered_light(
 ///     sky: Res<Sky>, // a 256² cube image
 /// ) {
 ///     let (light, filter) =
-///         bevy_prism::light::environment_light(&mut images, sky.0.clone(), 256, 1000.0, Quat::IDENTITY)
+///         bevy_prism::environment_light(&mut images, sky.0.clone(), 256, 1000.0, Quat::IDENTITY)
 ///             .unwrap();
 ///     commands.entity(*camera).insert(light);
 ///     commands.spawn(filter);

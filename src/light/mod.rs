@@ -81,7 +81,7 @@ pub struct ProbeLight {
     /// Which meshes the light reaches.
     pub volume: LightVolume,
     /// Parallax correction of a [`LightVolume::Cube`]: `None` takes everything captured as infinitely far (a lookup by
-    /// direction, like [`CubeLookup::Centre`](crate::material::CubeLookup::Centre));
+    /// direction, like [`CubeLookup::Centre`](crate::CubeLookup::Centre));
     /// `Some(half_extents)` takes it as the walls of that box around the probe (world units;
     /// Bevy's parallax-corrected cubemaps, right for a probe in the middle of a box room).
     pub parallax: Option<Vec3>,

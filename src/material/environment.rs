@@ -1,29 +1,27 @@
 //! Cubemaps of your own, checked before they are bound.
 //!
-//! A material binds its [`environment`](RefractiveMaterial::environment) and
-//! [`sky`](RefractiveMaterial::sky) as filterable cube textures. An image that is not one (an
-//! equirectangular HDRI passed as it is, six layers without a cube view, an unfilterable
-//! format such as `Rgba32Float` on most GPUs) would be a wgpu validation error, and Bevy quits
-//! the app on the first; a file that fails to load would leave the object unprepared, so
-//! invisible. [`set_aside_bad_cubemaps`] takes such an image off the material (which then
-//! renders as if it had none: black where it would show the cubemap), logs one error naming
-//! the material, its entities, the image and the problem, and puts it back once the image has
-//! become a usable cubemap (for example after `reinterpret_stacked_2d_as_array(6)` and a cube
+//! A material binds its cubemap and its probe's sky as filterable cube textures. An image of
+//! your own that is not one (an equirectangular HDRI passed as it is, six layers without a
+//! cube view, an unfilterable format such as `Rgba32Float` on most GPUs) would be a wgpu
+//! validation error, and Bevy quits the app on the first; a file that fails to load would
+//! leave the object unprepared, so invisible. [`CubemapCheck`] keeps such an image unbound
+//! (the material renders as if it had none: black where it would show the cubemap), logs one
+//! error naming the material, its entity, the image and the problem, and binds it once the
+//! image has become a usable cubemap (for example after `reinterpret_stacked_2d_as_array(6)` and a cube
 //! view, the pattern of Bevy's skybox example). The probes' own cubemaps always pass; a
-//! probe's skybox (the scene camera's `Skybox`, or `ProbeBackground::Skybox`) is bound as a
-//! material's `sky` only while it is a usable cube texture ([`SkyCheck`]), so until it has
+//! probe's skybox (the scene camera's `Skybox`, or `ProbeBackground::Skybox`) is bound as the
+//! materials' sky only while it is a usable cube texture ([`SkyCheck`]), so until it has
 //! loaded, or for good if it is not one (one error), rays that escape show the clear colour.
 
 use bevy::asset::LoadState;
 use bevy::ecs::system::SystemParam;
-use bevy::platform::collections::{HashMap, HashSet};
+use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 use bevy::render::render_resource::{TextureSampleType, TextureViewDimension};
 use bevy::render::renderer::RenderDevice;
 use bevy::render::settings::WgpuFeatures;
 
 use super::RefractiveMaterial;
-use super::capture_lod::TwinMaterials;
 use crate::cubemap::image_name;
 
 /// Why `image` cannot be bound as a material's cube texture, on a device with `features`.
@@ -33,7 +31,7 @@ pub fn check_cube_texture(image: &Image, features: WgpuFeatures) -> Result<(), S
     if view != Some(TextureViewDimension::Cube) {
         let (w, h, layers) = (d.size.width, d.size.height, d.size.depth_or_array_layers);
         let hint = match layers {
-            1 => "; an equirectangular image needs bevy_prism::skybox::equirect_to_cubemap",
+            1 => "; an equirectangular image needs bevy_prism::equirect_to_cubemap",
             6 => "; give it a TextureViewDescriptor with dimension Cube",
             _ => "",
         };
@@ -86,85 +84,61 @@ impl SkyCheck<'_> {
     }
 }
 
-/// The cube textures of a material a user can set, by field name.
-const FIELDS: [&str; 2] = ["environment", "sky"];
-
-fn field<'a>(material: &'a RefractiveMaterial, name: &str) -> &'a Option<Handle<Image>> {
-    if name == "sky" { &material.sky } else { &material.environment }
+/// Whether a material's own [`environment`](RefractiveMaterial::environment) can be bound.
+#[derive(SystemParam)]
+pub(super) struct CubemapCheck<'w> {
+    images: Res<'w, Assets<Image>>,
+    server: Res<'w, AssetServer>,
+    device: Option<Res<'w, RenderDevice>>,
+    reported: ResMut<'w, ReportedCubemaps>,
 }
 
-fn field_mut<'a>(material: &'a mut RefractiveMaterial, name: &str) -> &'a mut Option<Handle<Image>> {
-    if name == "sky" { &mut material.sky } else { &mut material.environment }
-}
-
-/// Images taken off materials, to put back when they become usable.
+/// Materials' own cubemaps reported as unusable (reported again if they break again).
 #[derive(Resource, Default)]
-pub(super) struct SetAside(HashMap<(AssetId<RefractiveMaterial>, &'static str), Handle<Image>>);
+pub(super) struct ReportedCubemaps(HashSet<(AssetId<RefractiveMaterial>, AssetId<Image>)>);
 
-pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<SetAside>().init_resource::<ReportedSkies>();
-}
-
-/// Takes unusable cube textures off materials (one error each) and puts them back once usable.
-pub(super) fn set_aside_bad_cubemaps(
-    mut materials: ResMut<Assets<RefractiveMaterial>>,
-    images: Res<Assets<Image>>,
-    server: Res<AssetServer>,
-    device: Option<Res<RenderDevice>>,
-    copies: Res<TwinMaterials>,
-    users: Query<(Entity, &MeshMaterial3d<RefractiveMaterial>)>,
-    mut set_aside: ResMut<SetAside>,
-) {
-    let features = device.map_or(WgpuFeatures::empty(), |d| d.features());
-    let problem = |handle: &Handle<Image>| match images.get(handle) {
-        Some(image) => check_cube_texture(image, features).err(),
-        None => match server.get_load_state(handle.id()) {
-            Some(LoadState::Failed(error)) => Some(format!("it failed to load ({error})")),
-            // Not loaded yet: the material waits for it.
-            _ => None,
-        },
-    };
-    // Put back what has become usable, unless the field was set again meanwhile.
-    set_aside.0.retain(|(id, name), handle: &mut Handle<Image>| {
-        let handle = &*handle;
-        let Some(material) = materials.get(*id) else { return false };
-        if field(material, name).is_some() {
-            return false;
-        }
-        if problem(handle).is_some() || images.get(handle).is_none() {
-            return true;
-        }
-        if let Some(mut material) = materials.get_mut(*id) {
-            *field_mut(&mut material, name) = Some(handle.clone());
-        }
-        false
-    });
-    let bad: Vec<_> = materials
-        .iter()
-        .filter(|(_, m)| m.probe_slot.is_none())
-        .flat_map(|(id, m)| {
-            FIELDS.into_iter().filter_map(move |name| {
-                let handle = field(m, name).as_ref()?;
-                problem(handle).map(|why| (id, name, handle.clone(), why))
-            })
-        })
-        .collect();
-    for (id, name, handle, why) in bad {
-        if let Some(mut material) = materials.get_mut(id) {
-            *field_mut(&mut material, name) = None;
-        }
-        if !copies.is_copy(id) {
-            let entities: Vec<String> =
-                users.iter().filter(|(_, m)| m.id() == id).map(|(e, _)| e.to_string()).collect();
+impl CubemapCheck<'_> {
+    /// `own` (the environment set on `material`, drawn by `entity`) if it can be bound now:
+    /// a usable cube texture, or one still loading (the material waits for it). An image that
+    /// is not one, or a file that failed to load, is reported once.
+    pub(super) fn usable(
+        &mut self,
+        material: AssetId<RefractiveMaterial>,
+        entity: Entity,
+        own: &Option<Handle<Image>>,
+    ) -> Option<Handle<Image>> {
+        let handle = own.as_ref()?;
+        let features = self.device.as_ref().map_or(WgpuFeatures::empty(), |d| d.features());
+        let problem = match self.images.get(handle) {
+            Some(image) => check_cube_texture(image, features).err(),
+            None => match self.server.get_load_state(handle.id()) {
+                Some(LoadState::Failed(error)) => Some(format!("it failed to load ({error})")),
+                _ => None,
+            },
+        };
+        let key = (material, handle.id());
+        let Some(why) = problem else {
+            self.reported.0.remove(&key);
+            return Some(handle.clone());
+        };
+        if self.reported.0.insert(key) {
             error!(
-                "RefractiveMaterial {id} (entities [{}]): {name} image {} is not usable as a \
+                "RefractiveMaterial {material} (entity {entity}): environment image {} is not usable as a \
                  cubemap: {why}; rendering without it until it is",
-                entities.join(", "),
-                image_name(&handle)
+                image_name(handle)
             );
         }
-        set_aside.0.insert((id, name), handle);
+        None
     }
+
+    /// Forgets what was reported of a removed material.
+    pub(super) fn forget(&mut self, material: AssetId<RefractiveMaterial>) {
+        self.reported.0.retain(|(m, _)| *m != material);
+    }
+}
+
+pub(super) fn plugin(app: &mut App) {
+    app.init_resource::<ReportedCubemaps>().init_resource::<ReportedSkies>();
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
 //! The exit surface: light refracted into an object leaves it again, the CPU twin of
-//! `material/exit.wgsl`.
+//! `optics/exit.wgsl`.
 //!
 //! The seed report refracted only the entering surface. With an [`ExitSurface`], the ray
 //! refracted at the entry point is followed inside: it meets the exit surface, where Fresnel
@@ -52,7 +52,8 @@ pub enum ExitSurface {
         /// Half the size along each local axis.
         half_extents: Vec3,
     },
-    /// The mesh itself, through its layered distance-and-normal cube map ([`super::exit_map`]).
+    /// The mesh itself, through its layered distance-and-normal cube map (every surface each
+    /// direction from the mesh's centre crosses).
     Mesh,
     /// Chosen by the plugin from the entity's mesh ([`resolve`](Self::resolve)): a sphere if
     /// every vertex lies on the sphere that touches its bounding cube, a box if every vertex
@@ -138,9 +139,8 @@ pub trait Interior {
     /// Whether a ray's exits after an internal reflection search the environment (by
     /// [`SEARCH_MIN_THROUGHPUT`](super::lookup::SEARCH_MIN_THROUGHPUT), as any ray), or read it
     /// by direction: a mesh's exit map places those exits approximately (its march and
-    /// layers), and on the chart a search from there bought no accuracy (README, ninth run:
-    /// two of three mesh scenes gained by reading by direction), while it cost a sixth of
-    /// `glass_suzanne`'s shading.
+    /// layers), and on the accuracy chart a search from there bought no accuracy while it
+    /// cost a sizeable share of a mesh's shading.
     fn searches_later_exits(&self) -> bool {
         true
     }
@@ -267,8 +267,7 @@ pub struct InnerPath {
     /// mesh (an interior that is not [`analytic`](Interior::analytic)) after the last bounce
     /// sees as it leaves. Such light is mostly trapped by total internal reflection in thin
     /// parts, turning at every bounce, so it leaves in no particular direction; one ray along
-    /// its inner direction (as before 2026-12-17) picks one arbitrary texel of the
-    /// environment.
+    /// its inner direction would pick one arbitrary texel of the environment.
     pub environment_mean: Vec3,
 }
 

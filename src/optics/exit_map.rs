@@ -1,5 +1,5 @@
 //! Layered exit maps: where a ray travelling inside an arbitrary mesh leaves it, the CPU twin
-//! of `exit_map_exit` in `material/exit.wgsl`.
+//! of `exit_map_exit` in `optics/exit.wgsl`.
 //!
 //! A layered distance map (Umenhoffer, Patow and Szirmay-Kalos, "Robust Multiple Specular
 //! Reflections and Refractions", GPU Gems 3 ch. 17, 2007): seen from the centre of the mesh's

@@ -1,4 +1,4 @@
-//! Cubemap lookups along a ray, the CPU twin of `material/lookup.wgsl`.
+//! Cubemap lookups along a ray, the CPU twin of `optics/lookup.wgsl`.
 //!
 //! - [`CubeLookup::Centre`]: the classic environment map (Blinn & Newell 1976): the ray's
 //!   direction alone picks the texel, as if everything captured were infinitely far away.
@@ -46,7 +46,7 @@ pub enum CubeLookup {
     /// up to three past the last step: the distance along the ray, one more step, the tail),
     /// then `secant_steps + 1` to refine it (and two more where the refined crossing is
     /// checked against its neighbours), twice where the first bracket straddles a silhouette.
-    /// Both at most [`MAX_SEARCH_STEPS`].
+    /// Both at most 64.
     Search {
         /// Linear steps (bracketing).
         linear_steps: u32,
@@ -59,18 +59,17 @@ pub enum CubeLookup {
 pub const MAX_SEARCH_STEPS: u32 = 64;
 
 /// Steps `(linear, secant)` of the default search (glass, and every material but
-/// [`CubeLookup::mirror`]'s), chosen on the accuracy chart (see the README); also what an exit
+/// [`CubeLookup::mirror`]'s), chosen on the accuracy chart (docs/accuracy.md); also what an exit
 /// map is searched with when the environment is not.
 pub const DEFAULT_SEARCH_STEPS: (u32, u32) = (8, 4);
 
 /// Steps `(linear, secant)` of a mirror's default search ([`CubeLookup::mirror`]): a mirror
 /// shows everything it reflects sharply, so four more secant steps than glass pay off there
-/// (on the 2026-12-16 chart they lowered every mirror scene's FLIP, facing_mirrors' most,
-/// 0.137 → 0.126, at no cost above the timing noise; glass gained nothing from them).
+/// (they lowered every mirror scene's error on the accuracy chart; glass gained nothing).
 pub const MIRROR_SEARCH_STEPS: (u32, u32) = (8, 8);
 
 impl Default for CubeLookup {
-    /// The default search, [`DEFAULT_SEARCH_STEPS`].
+    /// The default search: 8 linear and 4 secant steps.
     fn default() -> Self {
         let (linear_steps, secant_steps) = DEFAULT_SEARCH_STEPS;
         CubeLookup::Search { linear_steps, secant_steps }
@@ -78,7 +77,7 @@ impl Default for CubeLookup {
 }
 
 impl CubeLookup {
-    /// The default search of a mirror, [`MIRROR_SEARCH_STEPS`] (what
+    /// The default search of a mirror, 8 linear and 8 secant steps (what
     /// [`RefractiveMaterial::mirror`](crate::RefractiveMaterial::mirror) sets).
     pub fn mirror() -> Self {
         let (linear_steps, secant_steps) = MIRROR_SEARCH_STEPS;
@@ -248,7 +247,7 @@ pub const EXTENSION_FACTOR: f32 = 2.0;
 /// the centre sees is refined if fewer than two were. So a silhouette costs one refinement
 /// more, never one per step, and a near hit stops the march early. While the bracket's near
 /// end sees the background, a refinement step halves the bracket instead of taking the secant
-/// (see [`refine`]); a refined crossing is a surface by [`crossing_holds_a_surface`].
+/// (see `refine`); a refined crossing is a surface by `crossing_holds_a_surface`.
 pub fn search(cube: &impl CubeTexture, origin: Vec3, dir: Vec3, linear: u32, secant: u32) -> Option<Vec4> {
     let o = origin;
     let f = |t: f32| {
@@ -597,7 +596,11 @@ mod tests {
         let texels = (0..6 * n * n)
             .map(|i| {
                 let (face, x, y) = (i / (n * n), i % n, (i / n) % n);
-                let d = cubemap::face_direction(face, (x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
+                let d = cubemap::face_direction(
+                    face,
+                    (x as f32 + 0.5) / size as f32,
+                    (y as f32 + 0.5) / size as f32,
+                );
                 match hit(Vec3::ZERO, d.normalize()) {
                     Some(p) => Vec4::new(1.0, 0.0, 0.0, p.length()),
                     None => Vec4::new(0.0, 0.0, 1.0, cubemap::BACKGROUND_DISTANCE),
@@ -624,7 +627,11 @@ mod tests {
                 let camera = Vec3::new(0.0, 1.0, 4.0);
                 for i in 0..70 {
                     for j in 0..70 {
-                        let aim = Vec3::new(0.55 * ((i as f32 + 0.5) / 35.0 - 1.0), 0.55 * ((j as f32 + 0.5) / 35.0 - 1.0), 0.0);
+                        let aim = Vec3::new(
+                            0.55 * ((i as f32 + 0.5) / 35.0 - 1.0),
+                            0.55 * ((j as f32 + 0.5) / 35.0 - 1.0),
+                            0.0,
+                        );
                         let view = (aim - camera).normalize();
                         let b = camera.dot(view);
                         let disc = b * b - camera.length_squared() + 0.25;
@@ -652,7 +659,10 @@ mod tests {
                     }
                 }
                 assert!(checked > 500, "{checked} rays checked");
-                assert_eq!(missed, 0, "{size}², steps ({linear}, {secant}): {missed} of {checked} rays missed the floor");
+                assert_eq!(
+                    missed, 0,
+                    "{size}², steps ({linear}, {secant}): {missed} of {checked} rays missed the floor"
+                );
                 assert!(worst < 0.05, "{size}², steps ({linear}, {secant}): distance off by {worst}");
             }
         }
@@ -689,7 +699,11 @@ mod tests {
         let texels = (0..6 * n * n)
             .map(|i| {
                 let (face, x, y) = (i / (n * n), i % n, (i / n) % n);
-                let d = cubemap::face_direction(face, (x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
+                let d = cubemap::face_direction(
+                    face,
+                    (x as f32 + 0.5) / size as f32,
+                    (y as f32 + 0.5) / size as f32,
+                );
                 let (t, what) = hit(Vec3::ZERO, d.normalize());
                 Vec4::new(what as f32, 0.0, 0.0, t)
             })

@@ -1,8 +1,10 @@
-//! CPU reference of every optical formula the shaders use.
-//!
-//! Each function here has a twin in the material's shaders (`material/optics.wgsl`,
-//! `material/refractive.wgsl`); the render tests use these to predict what a pixel must show,
-//! so the two must stay in step. Cubemap conventions (face order, lookup direction) live in
+//! The optics of [`RefractiveMaterial`](crate::RefractiveMaterial), one technique per file:
+//! each `.wgsl` shader library sits beside the Rust that mirrors it on the CPU (`optics.wgsl`
+//! and this module: reflection, refraction, Fresnel, dispersion, absorption; `lookup`: the
+//! cubemap distance search; `exit`: where light leaves the object; `neighbour`: tracing through
+//! the next probe's object). `plugin` loads the libraries; `material/refractive.wgsl` puts
+//! them together. The render tests use the CPU twins to predict what a pixel must show, so
+//! each pair must stay in step. Cubemap conventions (face order, lookup direction) live in
 //! [`cubemap`](crate::cubemap). All directions are unit
 //! vectors; `incident` points *towards* the surface (from the eye), `normal` points to the side
 //! the incident ray comes from unless stated otherwise.
@@ -23,10 +25,21 @@ pub mod exit_map;
 pub mod lookup;
 pub mod neighbour;
 
+use bevy::app::App;
 use bevy::math::{Vec3, Vec4};
+use bevy::shader::load_shader_library;
 
 pub use exit::ExitSurface;
 pub use lookup::CubeLookup;
+
+/// Loads the shader libraries of this module (`bevy_prism::optics`, `::lookup`, `::exit`,
+/// `::neighbour`), which the material's fragment shader imports.
+pub(crate) fn plugin(app: &mut App) {
+    load_shader_library!(app, "optics.wgsl");
+    load_shader_library!(app, "lookup.wgsl");
+    load_shader_library!(app, "exit.wgsl");
+    load_shader_library!(app, "neighbour.wgsl");
+}
 
 /// Fraunhofer d line (helium), the wavelength `n_d` is quoted at, in nanometres.
 pub const LAMBDA_D: f32 = 587.56;
@@ -210,11 +223,11 @@ pub fn spectral_samples(n: usize) -> Vec<(f32, Vec3)> {
 /// How a dielectric's dispersion is sampled.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, bevy::reflect::Reflect)]
 pub enum DispersionSampling {
-    /// One refracted ray per colour channel, at [`CHANNEL_WAVELENGTHS`] (3 cubemap lookups).
+    /// One refracted ray per colour channel, at 612, 549 and 465 nm (3 cubemap lookups).
     #[default]
     PerChannel,
     /// `n` wavelengths (clamped to `2..=9`) weighted to RGB by the CIE colour matching
-    /// functions ([`spectral_samples`]): smoother rainbows, `n` lookups.
+    /// functions: smoother rainbows, `n` lookups.
     Spectral(u32),
 }
 

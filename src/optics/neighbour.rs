@@ -1,12 +1,12 @@
 //! Neighbours: a ray that meets another glass sphere or box is traced through that
 //! object's exact shape and shaded from the other object's own probe. CPU twin of
-//! `material/neighbour.wgsl`.
+//! `optics/neighbour.wgsl`.
 //!
 //! A probe's cubemap stores every object as the probe centre saw it. That is right from
 //! anywhere for a diffuse surface, but glass and mirrors look different from every point: the
 //! lens image through a glass sphere moves and changes size with the eye. So a mirror beside a
 //! glass sphere showed, in its reflection, the sphere's image as the mirror's *centre* saw it
-//! (a thin band where the path tracer shows a ring; README, "Accuracy and speed"). No search
+//! (a thin band where the path tracer shows a ring). No search
 //! step or resolution fixes a texel that depends on the view.
 //!
 //! As in Szirmay-Kalos et al. 2005 ("Approximate ray-tracing on the GPU with distance

@@ -17,14 +17,14 @@ use bevy::render::render_resource::TextureViewDimension;
 use super::{ProbeCubemap, ReflectionProbe};
 use crate::cubemap;
 
-/// On a [`ReflectionProbe`]: use this baked cubemap and never capture (see the module docs of
-/// `probe::baked`: a missing or bad file leaves the probe capturing live, with an error that
-/// names the probe and the path).
+/// On a [`ReflectionProbe`]: use this baked cubemap (a file [`BakeProbe`](crate::BakeProbe)
+/// wrote, or any `Rgba16Float` cube with distances in alpha) and never capture. A missing or
+/// bad file leaves the probe capturing live, with an error that names the probe and the path.
 ///
 /// ```no_run
 /// # use bevy::prelude::*;
 /// # use bevy_prism::prelude::*;
-/// # use bevy_prism::probe::BakedCubemap;
+/// # use bevy_prism::BakedCubemap;
 /// fn spawn(mut commands: Commands, assets: Res<AssetServer>) {
 ///     commands.spawn((
 ///         ReflectionProbe::default(),

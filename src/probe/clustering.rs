@@ -5,30 +5,21 @@
 //! each view on the GPU when the adapter can: every active camera view runs five passes (a
 //! Z-slicing dispatch, two rasterisations, two prefix-sum dispatches), allocates new cluster
 //! buffers and reads statistics back, every frame, whether or not the scene has a light to
-//! cluster. A probe adds six camera views, so that per-view cost is paid six times per probe:
-//! on llvmpipe it is about 2 ms per view, a fifth of `mirror_glass`'s frame with two probes
-//! (README, "Light clustering off the GPU"). Bevy's CPU clusterer (its only one before 0.19)
+//! cluster. A probe adds six camera views, so that per-view cost is paid six times per probe
+//! (docs/performance.md has the measured share). Bevy's CPU clusterer (its only one before 0.19)
 //! builds the same light lists on the CPU, at a cost that grows with the lights each view
 //! sees, not with the views: nothing for a view with no point light in range.
 //!
 //! [`LightClustering::Cpu`], the default, switches Bevy's
 //! [`GlobalClusterSettings`](bevy::light::cluster::GlobalClusterSettings) to CPU clustering
 //! at startup; [`LightClustering::Gpu`] leaves Bevy's choice alone (for a scene of many
-//! clustered lights and few probes, where the GPU clusterer may be faster; not measured here:
-//! no GPU was at hand).
+//! clustered lights and few probes, where the GPU clusterer may be faster).
 
 use bevy::light::cluster::GlobalClusterSettings;
 use bevy::prelude::*;
 
-/// How Bevy clusters lights once [`PrismPlugin`](crate::PrismPlugin) is added (a resource,
-/// read at startup; see the module docs). Images are the same either way.
-///
-/// ```
-/// # use bevy::prelude::*;
-/// # use bevy_prism::probe::LightClustering;
-/// // Keep Bevy's GPU light clustering (a scene of many point lights and few probes).
-/// App::new().insert_resource(LightClustering::Gpu);
-/// ```
+/// How Bevy clusters lights: set it on [`PrismPlugin`](crate::PrismPlugin), which inserts it
+/// as a resource read once at startup. Images are the same either way.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
 #[reflect(Resource, Debug, Clone, Default)]
 pub enum LightClustering {

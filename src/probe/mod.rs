@@ -56,8 +56,8 @@ pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
 pub use clustering::LightClustering;
 pub use update::{
-    BOUNCE_SHARE, CaptureBudget, DEMAND_GAIN, EDGE_MARGIN, ProbeReady, ProbeSampler, ProbeSchedule,
-    ProbeStats, ProbeUpdate, RecaptureProbes, WholeCubemapRead,
+    CaptureBudget, DEMAND_GAIN, ProbeReady, ProbeSampler, ProbeSchedule, ProbeStats, ProbeUpdate,
+    RecaptureProbes, WholeCubemapRead,
 };
 
 /// Camera order of every capture view: far below any user camera, so that captures render
@@ -111,7 +111,7 @@ pub struct ReflectionProbe {
     /// every camera view, capture faces included; with `false` the capture views draw no
     /// shadow casters into their cascades, so the captured scene is lit as if nothing cast a
     /// shadow (Bevy still clears those cascades). Point and spot light shadows are shared by
-    /// all views and stay. `examples/bench_budget` measures what this saves.
+    /// all views and stay.
     pub shadows: bool,
 }
 
@@ -143,14 +143,14 @@ impl Default for ReflectionProbe {
 /// (clamped), and so does every probe while no active perspective camera can measure it.
 /// The size grows as soon as it is needed and shrinks only when `π·D/8` falls below 0.4 of
 /// the current size, so objects near a threshold do not flip between sizes; a change never
-/// flashes black (see the module docs). `Paused` probes and converged `Once` probes keep
+/// flashes black (materials keep the old cubemap until the new size's faces are captured). `Paused` probes and converged `Once` probes keep
 /// their size; the size never exceeds what fits one face in
 /// [`CaptureBudget::texels_per_frame`] (a larger face would never render).
 ///
 /// ```
 /// # use bevy::prelude::*;
 /// # use bevy_prism::prelude::*;
-/// # use bevy_prism::probe::AutoResolution;
+/// # use bevy_prism::AutoResolution;
 /// fn spawn(mut commands: Commands) {
 ///     commands.spawn((
 ///         ReflectionProbe::default(),
@@ -276,7 +276,7 @@ pub struct ProbeFaceCamera {
     pub face: u8,
 }
 
-/// The probe systems, in the order they run in `PostUpdate` (ordered by [`ProbePlugin`]).
+/// The probe systems, in the order they run in `PostUpdate` (ordered by [`PrismPlugin`](crate::PrismPlugin)).
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ProbeSystems {
     /// Builds, rebuilds and removes capture views from the probes' settings and moves them to

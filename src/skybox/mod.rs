@@ -121,7 +121,8 @@ fn cube_faces(size: u32, texel: impl Fn(Vec3) -> Vec3) -> Vec<Vec3> {
 /// The byte offset of face `face`'s texel `(x, y)` at mip level 0 in the data of
 /// [`equirect_to_cubemap`]'s image (faces are stored one after another, each with its mip
 /// chain: wgpu's layer-major order).
-pub fn texel_offset(face_size: u32, face: u32, x: u32, y: u32) -> usize {
+#[cfg(test)]
+fn texel_offset(face_size: u32, face: u32, x: u32, y: u32) -> usize {
     let per_face: usize =
         (0..face_size.max(1).ilog2() + 1).map(|k| ((face_size >> k).max(1) as usize).pow(2)).sum();
     (face as usize * per_face + y as usize * face_size as usize + x as usize) * 8
@@ -181,7 +182,7 @@ pub fn equirect_to_cubemap(source: &Image, face_size: u32) -> Result<(Image, Con
 ///
 /// ```no_run
 /// # use bevy::prelude::*;
-/// # use bevy_prism::skybox::EquirectSkybox;
+/// # use bevy_prism::EquirectSkybox;
 /// fn spawn(mut commands: Commands, assets: Res<AssetServer>) {
 ///     commands.spawn((
 ///         Camera3d::default(),
@@ -202,7 +203,7 @@ pub struct EquirectSkybox {
     pub brightness: f32,
     /// Also light the scene with the sky: an `EnvironmentMapLight` of this intensity on the
     /// camera, filtered once per sky on the GPU by Bevy's GGX filter
-    /// ([`light::environment_light`](crate::light::environment_light); faces of `face_size`
+    /// ([`environment_light`](crate::environment_light); faces of `face_size`
     /// rounded up to a power of two); `None`: the sky is only a background.
     pub environment_light: Option<f32>,
 }

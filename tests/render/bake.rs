@@ -12,12 +12,12 @@
 use std::path::{Path, PathBuf};
 
 use bevy::prelude::*;
-use bevy_prism::bake::{BakeProbe, ProbeBaked};
 use bevy_prism::cubemap::face_direction;
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::optics;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::{BakedCubemap, ProbeSchedule};
+use bevy_prism::{BakeProbe, ProbeBaked};
+use bevy_prism::{BakedCubemap, ProbeSchedule};
 
 use crate::common::*;
 
@@ -110,8 +110,8 @@ fn baked_cubemap_round_trips() {
     assert!(r.world().get::<BakeProbe>(probe).is_none(), "BakeProbe stays after the bake");
 
     let bytes = std::fs::read(&file).unwrap();
-    let image = bevy_prism::bake::read_ktx2(&bytes).unwrap();
-    assert_eq!(bevy_prism::probe::check_cubemap(&image), Ok(32));
+    let image = bevy_prism::internal::read_ktx2(&bytes).unwrap();
+    assert_eq!(bevy_prism::internal::check_cubemap(&image), Ok(32));
     let data = image.data.unwrap();
     let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
     let mut differ = 0;
@@ -179,7 +179,7 @@ fn a_probe_nothing_on_screen_samples_bakes_the_scene() {
         let reports = bake_reports(&mut r);
         assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
         assert_eq!(reports[0].result, Ok(size));
-        let image = bevy_prism::bake::read_ktx2(&std::fs::read(&file).unwrap()).unwrap();
+        let image = bevy_prism::internal::read_ktx2(&std::fs::read(&file).unwrap()).unwrap();
         let data = image.data.unwrap();
         let half = |i: usize| half::f16::from_le_bytes([data[2 * i], data[2 * i + 1]]).to_f32();
         let s = size as usize;

@@ -27,8 +27,9 @@ use bevy::ecs::message::Messages;
 use bevy::prelude::*;
 use bevy_prism::cubemap;
 use bevy_prism::headless::HeadlessRenderer;
+use bevy_prism::internal::DEMAND_GAIN;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::{DEMAND_GAIN, ProbeFaceCamera, ProbeSchedule, ProbeStats};
+use bevy_prism::{ProbeFaceCamera, ProbeSchedule, ProbeStats};
 
 use crate::common::*;
 
@@ -343,7 +344,7 @@ fn bad_budget_and_interval_fall_back() {
     r.step(3);
     assert!(schedule(&r, probe).rendering.iter().all(|&f| f), "Interval(0) acts as Interval(1)");
     assert_eq!(schedule(&r, probe).staleness(), Some(0));
-    let size = r.world().get::<bevy_prism::probe::ProbeCubemap>(auto).unwrap().resolution;
+    let size = r.world().get::<bevy_prism::ProbeCubemap>(auto).unwrap().resolution;
     assert_eq!(size, 32, "AutoResolution {{ min: 32, max: 8 }} acts as 8..=32");
 }
 

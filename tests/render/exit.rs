@@ -25,12 +25,12 @@
 //!   bound with `BakedCubemap`): the mean of the six faces, not the +X face's colour.
 
 use bevy::prelude::*;
+use bevy_prism::BakedCubemap;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
 use bevy_prism::optics::ExitSurface;
 use bevy_prism::optics::exit::{BoxInterior, Interior, SphereInterior};
 use bevy_prism::optics::lookup::by_throughput;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::BakedCubemap;
 
 use crate::common::*;
 
@@ -472,7 +472,7 @@ fn light_trapped_in_a_mesh_sees_the_mean_of_a_baked_cubemap() {
         .flat_map(|c| (0..size * size).flat_map(move |_| [c.x, c.y, c.z, 4.0]))
         .flat_map(|v| half::f16::from_f32(v).to_le_bytes())
         .collect();
-    std::fs::write(dir.join("six.ktx2"), bevy_prism::bake::ktx2_cubemap(size, &texels).unwrap()).unwrap();
+    std::fs::write(dir.join("six.ktx2"), bevy_prism::internal::ktx2_cubemap(size, &texels).unwrap()).unwrap();
     let mut r = HeadlessRenderer::with_asset_folder(VIEW, VIEW, &dir);
     r.world_mut().insert_resource(ClearColor(Color::linear_rgb(SKY.x, SKY.y, SKY.z)));
     r.world_mut().insert_resource(GlobalAmbientLight::NONE);

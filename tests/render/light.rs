@@ -11,11 +11,11 @@
 //! `LightVolume::Cameras` fallback.
 
 use bevy::prelude::*;
+use bevy_prism::LightStats;
+use bevy_prism::ProbeSchedule;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
-use bevy_prism::light::LightStats;
 use bevy_prism::optics;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::ProbeSchedule;
 
 use crate::common::*;
 

@@ -446,7 +446,7 @@ fn escaping_rays_show_the_sky_exactly() {
 fn curved_mirrors_show_the_sky_averaged_over_each_pixel() {
     use bevy::asset::RenderAssetUsages;
     use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
-    use bevy_prism::skybox::{equirect_to_cubemap, equirect_uv};
+    use bevy_prism::{equirect_to_cubemap, internal::equirect_uv};
     // Checker cells of 2 × 2 texels of a 512 × 256 equirect (1.4° high).
     let (w, h) = (512u32, 256u32);
     let cell = |u: f32, v: f32| {

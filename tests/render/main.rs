@@ -3,11 +3,15 @@
 //!
 //! Run with one test thread: every test builds its own small app on the one adapter.
 
+// Loops over the six cube faces by index: the index is the face (its direction, its colour).
+#![allow(clippy::needless_range_loop)]
+
 mod bake;
 mod budget;
 mod common;
 #[cfg(feature = "eval")]
 mod evaluation;
+mod examples;
 mod exit;
 mod light;
 mod lookup;

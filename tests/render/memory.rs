@@ -32,10 +32,10 @@ use bevy::render::erased_render_asset::ExtractedAssets as ExtractedMaterials;
 use bevy::render::render_asset::{ExtractedAssets, RenderAssets};
 use bevy::render::texture::GpuImage;
 use bevy::render::{Render, RenderApp, RenderSystems};
+use bevy_prism::ProbeFaceCamera;
 use bevy_prism::headless::{GpuObjectCounts, HeadlessRenderer, ResidentMemory};
 use bevy_prism::optics::DispersionSampling;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::ProbeFaceCamera;
 
 use crate::common::*;
 

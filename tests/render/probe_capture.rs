@@ -77,7 +77,7 @@ fn mirror_sphere_reflects_red_cube() {
         let reflected = optics::reflect(dir, n);
         Some(if hit_box(Vec3::ZERO, reflected, cube_center, half) { RED } else { SKY })
     };
-    let (compared, bad) = compare_robust(&view, &predict, 0.05);
+    let (compared, bad) = compare_robust(&view, predict, 0.05);
     assert!(compared > (VIEW * VIEW * 8 / 10) as usize, "too few pixels compared: {compared}");
     // The sphere's polygonal silhouette and interpolated normals allow a few stray pixels.
     assert!(
@@ -369,7 +369,7 @@ fn use_probe_shares_one_probe_between_objects() {
         }
         Some(SKY)
     };
-    let (compared, bad) = compare_robust(&view, &predict, 0.05);
+    let (compared, bad) = compare_robust(&view, predict, 0.05);
     let predicted_red = (0..VIEW * VIEW).filter(|i| predict(i % VIEW, i / VIEW) == Some(RED)).count();
     assert!(predicted_red >= 30, "{predicted_red}");
     assert!(
@@ -431,7 +431,7 @@ fn lights_light_the_captures() {
 fn point_lights_light_the_captures() {
     use bevy::camera::Exposure;
     use bevy::light::cluster::GlobalClusterSettings;
-    use bevy_prism::probe::LightClustering;
+    use bevy_prism::LightClustering;
     for mode in [LightClustering::Cpu, LightClustering::Gpu] {
         let mut r = renderer();
         r.world_mut().insert_resource(mode);
@@ -465,9 +465,9 @@ fn point_lights_light_the_captures() {
 #[test]
 fn captures_draw_simplified_materials() {
     use bevy::camera::visibility::VisibleEntities;
-    use bevy_prism::material::{CAPTURE_MIRROR_SEARCH, CaptureShading};
+    use bevy_prism::ProbeFaceCamera;
     use bevy_prism::optics::CubeLookup;
-    use bevy_prism::probe::ProbeFaceCamera;
+    use bevy_prism::{CaptureShading, internal::CAPTURE_MIRROR_SEARCH};
     for shading in [CaptureShading::Simplified, CaptureShading::Full] {
         let mut r = renderer();
         every_face_every_frame(&mut r);

@@ -12,7 +12,7 @@ use bevy::render::render_asset::RenderAssets;
 use bevy::render::texture::GpuImage;
 use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::{ProbeFaceCamera, ProbeStats};
+use bevy_prism::{ProbeFaceCamera, ProbeStats};
 
 use crate::common::*;
 
@@ -136,7 +136,7 @@ fn edits_of_a_shared_material_reach_every_entity() {
         .iter()
         .map(|&b| {
             let h = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(b).unwrap();
-            r.world().resource::<Assets<RefractiveMaterial>>().get(h).unwrap().probe_slot
+            r.world().resource::<Assets<RefractiveMaterial>>().get(h).unwrap().binding.probe_slot
         })
         .collect();
     assert!(slots[0].is_some() && slots[1].is_some() && slots[0] != slots[1], "own probes: {slots:?}");

@@ -99,7 +99,7 @@ fn fresnel_rim_brightens_towards_grazing() {
             None => radiance(EYE, dir),
         })
     };
-    assert_matches(&view, &predict, 0.03, 2.0);
+    assert_matches(&view, predict, 0.03, 2.0);
 
     // Along the horizontal radius to the right rim (the last pixel may be partly covered),
     // where the reflected ray sees only the red wall and the refracted ray only the blue one:

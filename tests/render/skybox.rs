@@ -9,8 +9,8 @@ use bevy::asset::RenderAssetUsages;
 use bevy::camera::Exposure;
 use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use bevy_prism::EquirectSkyboxCubemap;
 use bevy_prism::prelude::*;
-use bevy_prism::skybox::EquirectSkyboxCubemap;
 
 use crate::common::*;
 

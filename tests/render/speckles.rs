@@ -32,18 +32,29 @@ fn the_first_scene_has_no_speckles() {
     let clear = ClearColor::default().0.to_linear();
     // Points whose pixel shows the lit floor: the mirror's lower front reflects the floor in
     // front of it, the glass ball's centre shows the floor behind it (that ray goes straight).
-    let floor_seen = [first_scene::MIRROR_CENTRE - 0.5 * first_scene::RADIUS * Vec3::Y, first_scene::GLASS_CENTRE];
+    let floor_seen =
+        [first_scene::MIRROR_CENTRE - 0.5 * first_scene::RADIUS * Vec3::Y, first_scene::GLASS_CENTRE];
     for ((mask, name), point) in masks.iter().zip(["mirror", "glass"]).zip(floor_seen) {
         let pixels = mask.iter().filter(|m| **m).count();
         assert!(pixels > 2000, "{name}: {pixels} pixels");
         let speckled = metrics::speckle_mask(&image, mask);
-        let at: Vec<(u32, u32)> =
-            (0..image.pixels.len()).filter(|&i| speckled[i]).map(|i| (i as u32 % image.width, i as u32 / image.width)).collect();
-        assert!(at.len() <= MAX_SPECKLES, "{name}: {} speckles, e.g. at {:?}", at.len(), &at[..at.len().min(8)]);
+        let at: Vec<(u32, u32)> = (0..image.pixels.len())
+            .filter(|&i| speckled[i])
+            .map(|i| (i as u32 % image.width, i as u32 / image.width))
+            .collect();
+        assert!(
+            at.len() <= MAX_SPECKLES,
+            "{name}: {} speckles, e.g. at {:?}",
+            at.len(),
+            &at[..at.len().min(8)]
+        );
         let (x, y) = project(&scene, &camera, point);
         let p = image.get(x, y);
         let off_clear = (p.x - clear.red).abs().max((p.y - clear.green).abs()).max((p.z - clear.blue).abs());
-        assert!(p.x + p.y + p.z > 0.05 && off_clear > 0.02, "{name} at ({x}, {y}) shows {p:?}, the clear colour is {clear:?}");
+        assert!(
+            p.x + p.y + p.z > 0.05 && off_clear > 0.02,
+            "{name} at ({x}, {y}) shows {p:?}, the clear colour is {clear:?}"
+        );
     }
 }
 

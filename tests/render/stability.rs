@@ -394,7 +394,7 @@ fn meshes_kept_on_the_gpu_only_refract_at_one_interface() {
     let view = settle(&mut r, "gpu_only_meshes");
     let exit_of = |r: &HeadlessRenderer, e: Entity| {
         let handle = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(e).unwrap();
-        r.world().resource::<Assets<RefractiveMaterial>>().get(handle).unwrap().exit_resolved
+        r.world().resource::<Assets<RefractiveMaterial>>().get(handle).unwrap().binding.exit
     };
     assert_eq!(exit_of(&r, torus), ExitSurface::None);
     assert_eq!(exit_of(&r, ball), ExitSurface::None);
@@ -418,7 +418,7 @@ fn a_material_lets_go_of_a_despawned_probe() {
     let material = |r: &HeadlessRenderer| {
         let handle = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(ball).unwrap();
         let m = r.world().resource::<Assets<RefractiveMaterial>>().get(handle).unwrap();
-        (m.environment.clone(), m.sky.clone(), m.probe_slot)
+        (m.binding.environment.clone(), m.binding.sky.clone(), m.binding.probe_slot)
     };
     settle(&mut r, "probe_bound");
     assert!(material(&r).0.is_some() && material(&r).2.is_some(), "bound to its probe");

@@ -11,7 +11,7 @@
 //!
 //! This is the distance map of Szirmay-Kalos et al., "Approximate Ray-Tracing on the GPU with
 //! Distance Impostors" (Computer Graphics Forum 24(3), 2005); the material searches it along
-//! reflected and refracted rays (`material/lookup.wgsl`).
+//! reflected and refracted rays (`optics/lookup.wgsl`).
 
 use bevy::asset::{embedded_asset, load_embedded_asset};
 use bevy::core_pipeline::{Core3d, Core3dSystems, FullscreenShader};

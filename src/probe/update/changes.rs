@@ -28,7 +28,7 @@ use super::super::{ProbeFaceCamera, ProbeSky, ReflectionProbe};
 ///
 /// ```
 /// # use bevy::prelude::*;
-/// # use bevy_prism::probe::RecaptureProbes;
+/// # use bevy_prism::RecaptureProbes;
 /// fn after_editing_my_material(mut recapture: MessageWriter<RecaptureProbes>) {
 ///     recapture.write(RecaptureProbes);
 /// }

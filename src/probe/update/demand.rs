@@ -35,7 +35,7 @@ use crate::cubemap;
 ///
 /// ```
 /// # use bevy::prelude::*;
-/// # use bevy_prism::probe::ProbeSampler;
+/// # use bevy_prism::ProbeSampler;
 /// fn tag(mut commands: Commands, probe: Entity, object: Entity) {
 ///     commands.entity(object).insert(ProbeSampler { probe, ior: None, parallax: false });
 /// }
@@ -54,10 +54,10 @@ pub struct ProbeSampler {
 }
 
 /// Directions this close to a face's edge (as a tangent, ≈ 10°) count for the face next to it.
-pub const EDGE_MARGIN: f32 = 0.18;
+pub(crate) const EDGE_MARGIN: f32 = 0.18;
 
 /// The share of a capture's demand passed to the probes it sees.
-pub const BOUNCE_SHARE: f32 = 0.5;
+pub(crate) const BOUNCE_SHARE: f32 = 0.5;
 
 /// Normal bins per cube face side: 6 · 4² = 96 normal bins, each split by octant of position.
 const BINS_PER_SIDE: usize = 4;

@@ -38,7 +38,7 @@ use bevy::prelude::*;
 
 use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, ReflectionProbe, cubemap_bytes};
 pub use changes::RecaptureProbes;
-pub use demand::{BOUNCE_SHARE, EDGE_MARGIN, ProbeSampler};
+pub use demand::ProbeSampler;
 pub use schedule::DEMAND_GAIN;
 
 /// When a probe re-renders its faces. Under a [`CaptureBudget`], a face that is due may wait
@@ -66,14 +66,14 @@ pub enum ProbeUpdate {
 /// The most probe faces and texels rendered in one frame, over all probes (a resource).
 ///
 /// Faces that are due compete by priority: how late they are (frames since they last
-/// rendered, over their period) times `1 + K · demand` ([`DEMAND_GAIN`] `K = 3`; demand
+/// rendered, over their period) times `1 + K · demand` (`K = 3`; demand
 /// relative to the frame's most demanded face). With `n` faces due every frame and a budget
 /// of `B` faces, every face renders at least every `⌈(1 + K) · n / B⌉ + 1` frames, and
 /// every `⌈n / B⌉` frames when demands are equal. Faces that never rendered go first.
 ///
 /// ```
 /// # use bevy::prelude::*;
-/// # use bevy_prism::probe::CaptureBudget;
+/// # use bevy_prism::CaptureBudget;
 /// // At most 12 faces of at most 128² texels each per frame.
 /// App::new().insert_resource(CaptureBudget {
 ///     faces_per_frame: 12,

@@ -1,9 +1,7 @@
 //! A small built-in scene shared by the examples: a checker floor, coloured boxes, a mirror
 //! sphere and a glass sphere, each with its own probe.
 
-#[path = "../common/checker.rs"]
-mod checker;
-
+use super::checker;
 use bevy::prelude::*;
 use bevy_prism::prelude::*;
 

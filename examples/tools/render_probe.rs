@@ -4,12 +4,13 @@
 //! cargo run --example render_probe -- [--out render.png] [--size 256] [--frames 8] [--resolution 128]
 //! ```
 
-mod scene;
+mod common;
 
 use std::process::ExitCode;
 
 use bevy_prism::headless::HeadlessRenderer;
 use clap::Parser;
+use common::probe_scene as scene;
 
 /// Renders the built-in probe scene headlessly to a PNG.
 #[derive(Parser, Debug)]

@@ -19,12 +19,7 @@
 //! (lavapipe inlines the uniform's value into a fresh copy of the shader at every draw and
 //! keeps every copy).
 
-#[path = "common/cli.rs"]
-mod cli;
-// The showcase's scene; this benchmark uses only part of it.
-#[allow(dead_code)]
-#[path = "showcase/scene.rs"]
-mod showcase;
+mod common;
 
 use std::time::Instant;
 
@@ -37,6 +32,7 @@ use bevy_prism::headless::HeadlessRenderer;
 use bevy_prism::headless::{GpuObjectCounts, resident_bytes};
 use bevy_prism::prelude::*;
 use clap::Parser;
+use common::{cli, showcase};
 
 /// Resident memory growth per frame and per churn cycle, and GPU-object counts.
 #[derive(Parser, Debug, Clone)]

@@ -5,9 +5,7 @@
 //! a scene of several probes those draws outnumber the main view's many times over (the seed
 //! scene: 7 probes × 6 faces). What they show are reflections of reflections, seen small,
 //! distorted and one frame late, where the distance search and the internal reflections buy
-//! little (on the seed scene the full materials in captures cost 1299 ms per frame, these
-//! copies 844 ms, and no mean score of the sweep moves by more than 0.001; README, "Accuracy
-//! and speed"). So each entity with a [`RefractiveMaterial`] gets a hidden child, its
+//! little (docs/performance.md has the measured cost and accuracy). So each entity with a [`RefractiveMaterial`] gets a hidden child, its
 //! *capture twin*: the same mesh with a copy of the material that follows no internal
 //! reflection (its exit surface is kept), traces no neighbour, and looks up by direction ([`CubeLookup::Centre`])
 //! if it is glass, with a short search ([`CAPTURE_MIRROR_SEARCH`]) if it is a mirror. After
@@ -22,15 +20,18 @@ use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 use core::any::TypeId;
 
-use super::RefractiveMaterial;
+use super::{MaterialBinding, RefractiveMaterial};
 use crate::optics::CubeLookup;
 use crate::probe::ProbeFaceCamera;
 
-/// How probes' capture views shade mirrors and glass (a resource; see the module docs).
+/// How probes' capture views shade mirrors and glass (a resource). By default they draw a
+/// cheaper copy of each mirror and glass material (no internal reflections, no neighbour, a
+/// short or no search): reflections of reflections are seen small and a frame late, where
+/// the full material buys little and costs the most.
 ///
 /// ```
 /// # use bevy::prelude::*;
-/// # use bevy_prism::material::CaptureShading;
+/// # use bevy_prism::CaptureShading;
 /// // Reflections of reflections with the full material (slower on scenes of many probes).
 /// App::new().insert_resource(CaptureShading::Full);
 /// ```
@@ -88,9 +89,12 @@ fn simplified(original: &RefractiveMaterial) -> RefractiveMaterial {
         lookup,
         internal_bounces: 0,
         trace_neighbour: false,
-        neighbour: None,
-        neighbour_environment: None,
-        neighbour_sky: None,
+        binding: MaterialBinding {
+            neighbour: None,
+            neighbour_environment: None,
+            neighbour_sky: None,
+            ..original.binding.clone()
+        },
         ..original.clone()
     }
 }

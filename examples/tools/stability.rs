@@ -10,17 +10,17 @@
 //! cargo run --release --all-features --example stability -- [--frames 60] [--csv out.csv] [--images DIR]
 //! ```
 
-#[path = "common/cli.rs"]
-mod cli;
+mod common;
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use bevy_prism::ProbeUpdate;
 use bevy_prism::eval::first_scene::FirstScene;
 use bevy_prism::eval::metrics;
-use bevy_prism::probe::ProbeUpdate;
 use clap::Parser;
+use common::cli;
 
 /// Speckles and flicker of the first scene, probes capturing and paused.
 #[derive(Parser, Debug)]
@@ -73,7 +73,8 @@ fn run(args: Args) -> Result<(), String> {
                 let masks = scene.masks(&camera);
                 for k in 0..2 {
                     speckles[k] += metrics::speckles(&image, &masks[k]);
-                    let both: Vec<bool> = masks[k].iter().zip(&previous.1[k]).map(|(a, b)| *a && *b).collect();
+                    let both: Vec<bool> =
+                        masks[k].iter().zip(&previous.1[k]).map(|(a, b)| *a && *b).collect();
                     let (j, c) = metrics::frame_change(&previous.0, &image, &both)?;
                     jumps[k] += j;
                     change[k] += c;
@@ -84,7 +85,8 @@ fn run(args: Args) -> Result<(), String> {
             let probes = if update == ProbeUpdate::Paused { "paused" } else { "capturing" };
             // Per frame of the orbit: speckles, jumping pixels and mean change, mirror then glass.
             let [s_m, s_g, j_m, j_g, c_m, c_g] =
-                [speckles[0] as f64, speckles[1] as f64, jumps[0], jumps[1], change[0], change[1]].map(|v| v / n);
+                [speckles[0] as f64, speckles[1] as f64, jumps[0], jumps[1], change[0], change[1]]
+                    .map(|v| v / n);
             println!(
                 "{name} ({probes}): orbit: mirror and glass {s_m:.1} and {s_g:.1} speckles a frame, \
                  jumps {j_m:.5} and {j_g:.5} of the pixels a frame, mean change {c_m:.5} and {c_g:.5} ({adapter})"

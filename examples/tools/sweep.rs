@@ -17,8 +17,7 @@
 //! references rendered with another seed (`DIR/<scene>.seed1.exr`) as a row of their own.
 //! `reference/chart.py` draws the chart from the CSV; `scripts/sweep.sh` runs both.
 
-#[path = "../common/cli.rs"]
-mod cli;
+mod common;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -29,6 +28,7 @@ use bevy_prism::eval::scene::SceneFile;
 use bevy_prism::eval::{metrics, read_exr, stage, write_rgb8_png};
 use bevy_prism::optics::{CubeLookup, DispersionSampling, ExitSurface};
 use clap::Parser;
+use common::cli;
 
 /// The canonical scenes, in the order of the issue.
 const SCENES: [&str; 12] = [
@@ -103,7 +103,7 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
         let lookup = Some(CubeLookup::Search { linear_steps: l, secant_steps: s });
         list.push(knob(format!("search {l}+{s}"), Method { lookup, ..d.clone() }));
     }
-    let full = bevy_prism::material::CaptureShading::Full;
+    let full = bevy_prism::CaptureShading::Full;
     list.push(knob("full shading in captures".into(), Method { capture_shading: full, ..d.clone() }));
     list.push(knob("no neighbour tracing".into(), Method { neighbour: false, ..d.clone() }));
     list.push(knob(

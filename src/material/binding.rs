@@ -18,11 +18,12 @@ use bevy::prelude::*;
 use bevy::render::render_resource::ShaderType;
 use bevy::render::storage::ShaderBuffer;
 
-use super::{RefractiveMaterial, UseProbe};
+use super::environment::CubemapCheck;
+use super::{MaterialBinding, RefractiveMaterial, UseProbe};
 use crate::optics::ExitSurface;
 use crate::probe::{ProbeCubemap, ProbeSampler, ProbeSky, ReflectionProbe};
 
-/// The probe table every [`RefractiveMaterial`] binds (its `probe_table` field).
+/// The probe table every [`RefractiveMaterial`] binds.
 pub const PROBE_TABLE: Handle<ShaderBuffer> = uuid_handle!("0d4c2a57-7b3e-4f21-9a61-3c8e9f1b2d40");
 
 /// Rows the table starts with; it doubles when full.
@@ -74,7 +75,7 @@ impl ProbeRow {
     /// The row with the object at the probe: `material` on the probe's own entity, whose
     /// transform is `transform`; no object unless its exit is a sphere or box.
     fn with_object(mut self, transform: &GlobalTransform, material: &RefractiveMaterial) -> Self {
-        let (a, b) = match material.exit_resolved {
+        let (a, b) = match material.binding.exit {
             ExitSurface::Sphere { centre, radius } => (centre.extend(radius), Vec4::ZERO),
             ExitSurface::Box { centre, half_extents } => (centre.extend(0.0), half_extents.extend(0.0)),
             _ => return self,
@@ -120,10 +121,7 @@ impl ProbeTable {
 }
 
 pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<ProbeTable>()
-        .init_resource::<ResolvedExits>()
-        .init_resource::<SharedCopies>()
-        .init_resource::<OwnCubemaps>();
+    app.init_resource::<ProbeTable>().init_resource::<ResolvedExits>().init_resource::<SharedCopies>();
     if let Some(mut buffers) = app.world_mut().get_resource_mut::<Assets<ShaderBuffer>>() {
         let _ = buffers.insert(PROBE_TABLE.id(), ShaderBuffer::from(vec![ProbeRow::default(); INITIAL_ROWS]));
     }
@@ -164,7 +162,7 @@ pub(super) fn update_probe_table(
         table.skyboxes.extend(skybox.map(|s| (probe, s)));
         if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
             row = row.with_object(transform, material);
-            if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.exit_resolved {
+            if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.binding.exit {
                 // `with_object` just wrote the object's reflectance.
                 let glass = row.object_optics.y < 1.0;
                 table.objects.insert(probe, (shape, transform.translation(), glass));
@@ -185,7 +183,7 @@ pub(super) fn update_probe_table(
         // A bigger buffer is a new GPU buffer: the bind groups that hold the old one are
         // rebuilt.
         let users: Vec<_> =
-            materials.iter().filter(|(_, m)| m.probe_slot.is_some()).map(|(id, _)| id).collect();
+            materials.iter().filter(|(_, m)| m.binding.probe_slot.is_some()).map(|(id, _)| id).collect();
         for id in users {
             if let Some(material) = materials.get_mut(id) {
                 material.into_inner();
@@ -194,99 +192,14 @@ pub(super) fn update_probe_table(
     }
 }
 
-/// What the plugin sets on an entity's material: its probe's cubemap, sky and table slot
-/// (when it has a probe), and its exit model for the entity's mesh.
-#[derive(Clone, PartialEq)]
-struct Binding {
-    probe: Option<(Handle<Image>, Option<Handle<Image>>, Option<u32>)>,
-    exit: ExitSurface,
-    exit_map: Option<(Handle<Image>, Vec4)>,
-    /// The neighbour traced through: its table slot and shape, its cubemap and sky.
-    neighbour: Option<((u32, ExitSurface), Handle<Image>, Option<Handle<Image>>)>,
-}
-
-impl Binding {
-    fn holds(&self, m: &RefractiveMaterial) -> bool {
-        // Without a probe, a cubemap of your own stays; one a probe bound (it has a slot) goes.
-        let probe = match &self.probe {
-            None => m.probe_slot.is_none(),
-            Some((cube, sky, slot)) => {
-                m.environment.as_ref().map(|h| h.id()) == Some(cube.id())
-                    && m.sky == *sky
-                    && m.probe_slot == *slot
-            }
-        };
-        let map = self.exit_map.as_ref().map(|(h, c)| (h.id(), *c));
-        let neighbour = match &self.neighbour {
-            None => m.neighbour.is_none(),
-            Some((n, cube, sky)) => {
-                m.neighbour == Some(*n)
-                    && m.neighbour_environment.as_ref().map(|h| h.id()) == Some(cube.id())
-                    && m.neighbour_sky == *sky
-            }
-        };
-        probe
-            && neighbour
-            && m.exit_resolved == self.exit
-            && m.exit_map.as_ref().map(|h| h.id()) == map.map(|m| m.0)
-            && map.is_none_or(|(_, c)| m.exit_map_sphere == c)
-    }
-
-    /// Sets the binding on `m`; `own` is the cubemap and sky you had set on the material
-    /// before a probe was bound to it, for an entity that has no probe (any longer).
-    fn apply(&self, m: &mut RefractiveMaterial, own: Option<&OwnCubemap>) {
-        match &self.probe {
-            Some((cube, sky, slot)) => {
-                m.environment = Some(cube.clone());
-                m.sky = sky.clone();
-                m.probe_slot = *slot;
-            }
-            // The probe is gone (despawned, or no longer a probe), or this is a copy for an
-            // entity without one: what a probe bound goes (it would hold its cubemap alive and
-            // point at a table row another probe may take), and your own comes back.
-            None if m.probe_slot.is_some() => {
-                (m.environment, m.sky) = own.cloned().unwrap_or_default();
-                m.probe_slot = None;
-            }
-            None => {}
-        }
-        m.exit_resolved = self.exit;
-        m.exit_map = self.exit_map.as_ref().map(|(h, _)| h.clone());
-        if let Some((_, sphere)) = self.exit_map {
-            m.exit_map_sphere = sphere;
-        }
-        m.neighbour = self.neighbour.as_ref().map(|(n, _, _)| *n);
-        m.neighbour_environment = self.neighbour.as_ref().map(|(_, cube, _)| cube.clone());
-        m.neighbour_sky = self.neighbour.as_ref().and_then(|(_, _, sky)| sky.clone());
-    }
-}
-
 /// The copies [`bind_materials`] made of shared materials, and the material each copies: an
 /// edit of the original reaches its copies.
 #[derive(Resource, Default)]
 pub(super) struct SharedCopies(HashMap<AssetId<RefractiveMaterial>, AssetId<RefractiveMaterial>>);
 
-/// A material's `environment` and `sky` as you set them.
-type OwnCubemap = (Option<Handle<Image>>, Option<Handle<Image>>);
-
-/// The cubemaps you set on materials before a probe was bound to them, by material.
-#[derive(Resource, Default)]
-pub(super) struct OwnCubemaps(HashMap<AssetId<RefractiveMaterial>, OwnCubemap>);
-
-/// What you set on a material: the fields the plugin sets cleared.
+/// What you set on a material: without what the plugin binds.
 fn settings(m: &RefractiveMaterial) -> RefractiveMaterial {
-    RefractiveMaterial {
-        exit_resolved: ExitSurface::default(),
-        exit_map: None,
-        exit_map_sphere: Vec4::ZERO,
-        neighbour: None,
-        neighbour_environment: None,
-        neighbour_sky: None,
-        environment: None,
-        sky: None,
-        probe_slot: None,
-        ..m.clone()
-    }
+    RefractiveMaterial { binding: MaterialBinding::default(), ..m.clone() }
 }
 
 /// The exit models [`ExitSurface::Auto`] picks, by mesh (forgotten when a mesh changes).
@@ -327,7 +240,7 @@ pub(super) fn tag_samplers(
     mut commands: Commands,
     objects: Query<
         (Entity, &MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&ProbeSampler>),
-        Without<super::capture_lod::CaptureTwin>,
+        Without<super::capture_twins::CaptureTwin>,
     >,
     probes: Query<(), With<ReflectionProbe>>,
     parents: Query<&ChildOf>,
@@ -359,7 +272,7 @@ pub(super) fn tag_samplers(
 pub(super) fn bind_materials(
     mut objects: Query<
         (Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&Mesh3d>),
-        Without<super::capture_lod::CaptureTwin>,
+        Without<super::capture_twins::CaptureTwin>,
     >,
     probes: Query<&ProbeCubemap, With<ProbeSky>>,
     parents: Query<&ChildOf>,
@@ -367,13 +280,13 @@ pub(super) fn bind_materials(
     meshes: Res<Assets<Mesh>>,
     mut mesh_events: MessageReader<AssetEvent<Mesh>>,
     mut resolved: ResMut<ResolvedExits>,
-    mut exit_maps: ResMut<super::exit_map::ExitMaps>,
+    mut exit_maps: ResMut<super::exit_maps::ExitMaps>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
     reflection_probes: Query<(), With<ReflectionProbe>>,
     mut not_probes: Local<HashSet<(Entity, Entity)>>,
     mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
     mut shared: ResMut<SharedCopies>,
-    mut own: ResMut<OwnCubemaps>,
+    mut own_cubemaps: CubemapCheck,
 ) {
     for event in mesh_events.read() {
         if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
@@ -400,13 +313,13 @@ pub(super) fn bind_materials(
             }
             AssetEvent::Removed { id } => {
                 shared.0.remove(&id);
-                own.0.remove(&id);
+                own_cubemaps.forget(id);
             }
             _ => {}
         }
     }
     // Material asset -> the binding of the first entity that uses it this frame.
-    let mut bound: HashMap<AssetId<RefractiveMaterial>, Binding> = HashMap::default();
+    let mut bound: HashMap<AssetId<RefractiveMaterial>, MaterialBinding> = HashMap::default();
     for (entity, mut handle, use_probe, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
         let probe_entity = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
@@ -425,10 +338,7 @@ pub(super) fn bind_materials(
                 let cube = probes.get(q).ok()?;
                 Some(((*table.slots.get(&q)?, shape), cube.image.clone(), table.skyboxes.get(&q).cloned()))
             });
-        let probe = probe_entity.and_then(|p| {
-            let cube = probes.get(p).ok()?;
-            Some((cube.image.clone(), table.skyboxes.get(&p).cloned(), table.slots.get(&p).copied()))
-        });
+        let probe = probe_entity.and_then(|p| Some((p, probes.get(p).ok()?)));
         let mut exit = match (material.exit.sanitized().0, mesh) {
             (ExitSurface::Auto, Some(mesh)) => match resolved.0.get(&mesh.id()) {
                 Some(exit) => *exit,
@@ -459,14 +369,25 @@ pub(super) fn bind_materials(
             // Until its exit map is built, the object refracts at one interface.
             exit = ExitSurface::None;
         }
-        let binding = Binding { probe, exit, exit_map, neighbour };
+        // With a probe, its cubemap, sky and row; without, your own cubemap while usable.
+        let (environment, sky, probe_slot) = match probe {
+            Some((p, cube)) => {
+                (Some(cube.image.clone()), table.skyboxes.get(&p).cloned(), table.slots.get(&p).copied())
+            }
+            None => (own_cubemaps.usable(handle.id(), entity, &material.environment), None, None),
+        };
+        let binding = MaterialBinding {
+            environment,
+            sky,
+            probe_slot,
+            exit,
+            exit_map_sphere: exit_map.as_ref().map_or(Vec4::ZERO, |(_, sphere)| *sphere),
+            exit_map: exit_map.map(|(h, _)| h),
+            neighbour: neighbour.as_ref().map(|(n, _, _)| *n),
+            neighbour_environment: neighbour.as_ref().map(|(_, cube, _)| cube.clone()),
+            neighbour_sky: neighbour.and_then(|(_, _, sky)| sky),
+        };
         let original = shared.0.get(&handle.id()).copied().unwrap_or(handle.id());
-        if binding.probe.is_some()
-            && material.probe_slot.is_none()
-            && (material.environment.is_some() || material.sky.is_some())
-        {
-            own.0.insert(original, (material.environment.clone(), material.sky.clone()));
-        }
         match bound.get(&handle.id()) {
             None => {
                 bound.insert(handle.id(), binding.clone());
@@ -474,8 +395,7 @@ pub(super) fn bind_materials(
             Some(other) if *other == binding => continue,
             Some(_) => {
                 // Shared with an entity that needs another binding: this entity gets a copy.
-                let mut copy = material.clone();
-                binding.apply(&mut copy, own.0.get(&original));
+                let copy = RefractiveMaterial { binding: binding.clone(), ..material.clone() };
                 info!(
                     "RefractiveMaterial {} is shared by entities of different probes or exit surfaces; \
                      {entity} gets its own copy",
@@ -488,10 +408,10 @@ pub(super) fn bind_materials(
                 continue;
             }
         }
-        if !binding.holds(material)
+        if material.binding != binding
             && let Some(mut material) = materials.get_mut(&handle.0)
         {
-            binding.apply(&mut material, own.0.get(&original));
+            material.binding = binding;
         }
     }
 }

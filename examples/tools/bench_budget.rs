@@ -34,21 +34,18 @@
 //! frame, and the mean and worst per-frame FLIP of the main view against the `every face every
 //! frame` image of the same frame.
 
-#[path = "common/cli.rs"]
-mod cli;
-#[allow(dead_code)]
-#[path = "showcase/scene.rs"]
-mod showcase;
+mod common;
 
 use std::time::Instant;
 
 use bevy::prelude::*;
+use bevy_prism::LightStats;
 use bevy_prism::eval::metrics::flip_map;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
-use bevy_prism::light::LightStats;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::{AutoResolution, ProbeStats};
+use bevy_prism::{AutoResolution, ProbeStats};
 use clap::Parser;
+use common::{cli, showcase};
 
 /// Frame cost and image error of capture budgets and update modes on the showcase.
 #[derive(Parser, Debug, Clone)]

@@ -8,19 +8,19 @@
 //! bounces, so reflections of reflections converge), then written to `OUT/<object>.ktx2`.
 //! Load a file on a probe with `BakedCubemap(asset_server.load("…"))`: it then captures nothing.
 
-#[path = "common/cli.rs"]
-mod cli;
+mod common;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use bevy::prelude::*;
-use bevy_prism::bake::{BakeProbe, ProbeBaked};
 use bevy_prism::eval::method::Method;
 use bevy_prism::eval::scene::SceneFile;
 use bevy_prism::eval::stage;
 use bevy_prism::prelude::*;
+use bevy_prism::{BakeProbe, ProbeBaked};
 use clap::Parser;
+use common::cli;
 
 #[derive(Parser, Debug)]
 struct Args {

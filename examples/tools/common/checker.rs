@@ -10,7 +10,7 @@ pub fn checker(images: &mut Assets<Image>, light: u8, dark: u8) -> Handle<Image>
     let n = 8u32;
     let data: Vec<u8> = (0..n * n)
         .flat_map(|i| {
-            let v = if (i % n + i / n) % 2 == 0 { light } else { dark };
+            let v = if (i % n + i / n).is_multiple_of(2) { light } else { dark };
             [v, v, v, 255]
         })
         .collect();

@@ -14,18 +14,19 @@
 //! after the pipelines have compiled. Absolute numbers depend on the machine; the ratios to the
 //! no-probe frame, measured in the same run, are the figures to compare.
 
-mod scene;
+mod common;
 
 use std::process::ExitCode;
 use std::time::Instant;
 
 use bevy::prelude::*;
+use bevy_prism::CaptureShading;
 use bevy_prism::eval::method::parse_light_clustering;
 use bevy_prism::headless::HeadlessRenderer;
-use bevy_prism::material::CaptureShading;
 use bevy_prism::prelude::*;
-use bevy_prism::probe::{LightClustering, ProbeStats};
+use bevy_prism::{LightClustering, ProbeStats};
 use clap::Parser;
+use common::probe_scene as scene;
 
 /// Frame time with 0, 1 and 7 probes at several face resolutions, in one run.
 #[derive(Parser, Debug)]

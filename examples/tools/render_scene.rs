@@ -13,10 +13,7 @@
 //! speckles inside that mask (isolated outliers, `metrics::speckles`), of the image and, with
 //! `--reference`, of the reference.
 
-#[path = "../common/cli.rs"]
-mod cli;
-#[path = "../common/method_args.rs"]
-mod method_args;
+mod common;
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -28,6 +25,7 @@ use bevy_prism::eval::scene::SceneFile;
 use bevy_prism::eval::{metrics, read_exr, stage, write_exr, write_rgb8_png};
 use bevy_prism::headless::LinearImage;
 use clap::Parser;
+use common::{cli, method_args};
 
 /// Renders a scene file headless and writes the image (no tone mapping) and its timings.
 #[derive(Parser, Debug)]

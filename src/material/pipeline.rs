@@ -1,0 +1,303 @@
+//! How a [`RefractiveMaterial`] reaches the GPU: its uniform, its bind group (the settings
+//! and the plugin's [`MaterialBinding`](super::MaterialBinding) together), and the pipeline key
+//! that selects its shader variant.
+
+use bevy::ecs::system::SystemParamItem;
+use bevy::mesh::MeshVertexBufferLayoutRef;
+use bevy::pbr::{MaterialPipeline, MaterialPipelineKey};
+use bevy::prelude::*;
+use bevy::render::render_resource::{
+    AsBindGroup, AsBindGroupError, BindGroupLayout, BindGroupLayoutEntry, RenderPipelineDescriptor,
+    ShaderType, SpecializedMeshPipelineError, UnpreparedBindGroup,
+};
+use bevy::render::renderer::RenderDevice;
+use bevy::render::storage::ShaderBuffer;
+use bevy::shader::{ShaderDefVal, ShaderRef};
+
+use super::MAX_INTERNAL_BOUNCES;
+use super::RefractiveMaterial;
+use super::binding::PROBE_TABLE;
+use crate::optics::lookup::DEFAULT_SEARCH_STEPS;
+use crate::optics::{CubeLookup, ExitSurface, MAX_SPECTRAL_SAMPLES};
+
+/// A 1×1 cube image whose only job is its nearest-texel sampler, bound beside every
+/// material's cubemap: the distance search must read each texel's own distance, never a blend
+/// across a silhouette (AsBindGroup takes samplers from images).
+pub(crate) const NEAREST_SAMPLER: Handle<Image> =
+    bevy::asset::uuid_handle!("5b1e8f6a-2c47-4d93-8e0b-7a6c4f2d9e13");
+
+pub(super) fn nearest_sampler_image() -> Image {
+    use bevy::render::render_resource::{
+        Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
+    };
+    let mut image = Image::new_fill(
+        Extent3d { width: 1, height: 1, depth_or_array_layers: 6 },
+        TextureDimension::D2,
+        &[0, 0, 0, 255],
+        TextureFormat::Rgba8Unorm,
+        bevy::asset::RenderAssetUsages::RENDER_WORLD,
+    );
+    image.texture_view_descriptor =
+        Some(TextureViewDescriptor { dimension: Some(TextureViewDimension::Cube), ..default() });
+    image.sampler = bevy::image::ImageSampler::nearest();
+    image
+}
+
+/// Uniform data of a [`RefractiveMaterial`], laid out as the shader's `RefractiveMaterial`.
+#[derive(Clone, Default, ShaderType)]
+pub(crate) struct RefractiveMaterialUniform {
+    /// Linear base colour.
+    pub base_color: Vec4,
+    /// Linear tint.
+    pub tint: Vec4,
+    /// `xyz`: absorption coefficient per unit length; `w`: thickness.
+    pub absorption: Vec4,
+    /// Mirror reflectance.
+    pub reflectance: f32,
+    /// Base colour blend.
+    pub base_color_mix: f32,
+    /// Row of the probe table (0 without a probe; then the shader does not read the table).
+    pub probe_slot: u32,
+    /// Exit surface, local space: sphere `xyz` centre, `w` radius; box `xyz` centre; mesh
+    /// the sphere that holds it (the exit map's centre, `w` its radius).
+    pub exit_a: Vec4,
+    /// Exit surface: box half extents.
+    pub exit_b: Vec4,
+    /// Row of the probe table of the neighbour traced through (0 without one).
+    pub neighbour_slot: u32,
+    /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
+    /// [`RefractiveMaterialKey::samples`] are used).
+    pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
+}
+
+impl RefractiveMaterial {
+    fn uniform(&self) -> RefractiveMaterialUniform {
+        let o = self.optics();
+        let mut samples = [Vec4::ZERO; MAX_SPECTRAL_SAMPLES];
+        for (slot, (weight, ior)) in samples.iter_mut().zip(&o.samples) {
+            *slot = weight.extend(*ior);
+        }
+        RefractiveMaterialUniform {
+            base_color: o.base_color.extend(1.0),
+            tint: o.tint.extend(1.0),
+            absorption: o.absorption.extend(o.thickness),
+            reflectance: o.reflectance,
+            base_color_mix: o.base_color_mix,
+            probe_slot: self.binding.probe_slot.unwrap_or(0),
+            exit_a: match self.binding.exit {
+                ExitSurface::Sphere { centre, radius } => centre.extend(radius),
+                ExitSurface::Box { centre, .. } => centre.extend(0.0),
+                ExitSurface::Mesh => self.binding.exit_map_sphere,
+                _ => Vec4::ZERO,
+            },
+            exit_b: match self.binding.exit {
+                ExitSurface::Box { half_extents, .. } => half_extents.extend(0.0),
+                _ => Vec4::ZERO,
+            },
+            neighbour_slot: self.binding.neighbour.map_or(0, |(slot, _)| slot),
+            samples,
+        }
+    }
+}
+
+/// The bind group's layout, as `refractive.wgsl` declares it: built from the material and its
+/// binding each time Bevy prepares the material.
+#[derive(AsBindGroup)]
+#[doc(hidden)]
+pub struct RefractiveBindings {
+    #[uniform(0)]
+    uniform: RefractiveMaterialUniform,
+    #[texture(1, dimension = "cube")]
+    #[sampler(2)]
+    environment: Option<Handle<Image>>,
+    #[texture(3, dimension = "cube")]
+    sky: Option<Handle<Image>>,
+    #[storage(4, read_only)]
+    probe_table: Handle<ShaderBuffer>,
+    #[texture(5, dimension = "2d_array")]
+    exit_map: Option<Handle<Image>>,
+    /// Carries the nearest-texel sampler the distance search reads distances with.
+    #[texture(6, dimension = "cube")]
+    #[sampler(7)]
+    nearest_sampler: Handle<Image>,
+    #[texture(8, dimension = "cube")]
+    neighbour_environment: Option<Handle<Image>>,
+    #[texture(9, dimension = "cube")]
+    neighbour_sky: Option<Handle<Image>>,
+}
+
+impl AsBindGroup for RefractiveMaterial {
+    type Data = RefractiveMaterialKey;
+    type Param = <RefractiveBindings as AsBindGroup>::Param;
+
+    fn label() -> &'static str {
+        "refractive_material"
+    }
+
+    fn bind_group_data(&self) -> Self::Data {
+        self.into()
+    }
+
+    fn unprepared_bind_group(
+        &self,
+        layout: &BindGroupLayout,
+        render_device: &RenderDevice,
+        param: &mut SystemParamItem<'_, '_, Self::Param>,
+        force_no_bindless: bool,
+    ) -> Result<UnpreparedBindGroup, AsBindGroupError> {
+        let b = &self.binding;
+        RefractiveBindings {
+            uniform: self.uniform(),
+            environment: b.environment.clone(),
+            sky: b.sky.clone(),
+            probe_table: PROBE_TABLE,
+            exit_map: b.exit_map.clone(),
+            nearest_sampler: NEAREST_SAMPLER,
+            neighbour_environment: b.neighbour_environment.clone(),
+            neighbour_sky: b.neighbour_sky.clone(),
+        }
+        .unprepared_bind_group(layout, render_device, param, force_no_bindless)
+    }
+
+    fn bind_group_layout_entries(
+        render_device: &RenderDevice,
+        force_no_bindless: bool,
+    ) -> Vec<BindGroupLayoutEntry> {
+        RefractiveBindings::bind_group_layout_entries(render_device, force_no_bindless)
+    }
+}
+
+/// The discrete settings of a [`RefractiveMaterial`] that select its shader variant (one
+/// render pipeline per distinct key).
+///
+/// Every branch and loop bound of the fragment shader that depends only on the material is
+/// decided here, at pipeline creation, instead of by a uniform at draw time. That makes the
+/// shader cheaper everywhere, and it is what keeps Mesa's lavapipe (22.x) from leaking: that
+/// driver re-inlines uniform values into a shader whose control flow depends on a uniform
+/// buffer at *every draw*, compiling and keeping a new copy each time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct RefractiveMaterialKey {
+    /// Reflectance 1: a perfect mirror, no refraction at all.
+    pub mirror: bool,
+    /// Wavelength samples refracted (1: no dispersion), at most [`MAX_SPECTRAL_SAMPLES`].
+    pub samples: u8,
+    /// [`FresnelModel::shader_index`].
+    pub fresnel: u8,
+    /// Whether an environment cubemap is bound (black otherwise).
+    pub environment: bool,
+    /// Whether that cubemap is a probe's, whose coarsest level (live, with mips) holds the
+    /// environment's mean in every face: one read instead of six for light trapped in a mesh.
+    pub probe_environment: bool,
+    /// Whether the medium absorbs (Beer–Lambert).
+    pub absorption: bool,
+    /// Search steps `(linear, secant)` of a distance search; `None`: lookups by direction
+    /// from the centre (also when no probe is bound).
+    pub search: Option<(u8, u8)>,
+    /// [`ExitSurface::shader_index`] of the model in use (0: one interface), and the internal
+    /// bounces after the first exit.
+    pub exit: (u8, u8),
+    /// [`ExitSurface::shader_index`] of the neighbour traced through (0: none; 1 sphere, 2 box).
+    pub neighbour: u8,
+}
+
+impl From<&RefractiveMaterial> for RefractiveMaterialKey {
+    fn from(material: &RefractiveMaterial) -> Self {
+        let o = material.optics();
+        Self {
+            mirror: o.reflectance >= 1.0,
+            samples: o.samples.len().min(MAX_SPECTRAL_SAMPLES) as u8,
+            fresnel: o.fresnel.shader_index() as u8,
+            environment: material.binding.environment.is_some(),
+            probe_environment: material.binding.environment.is_some()
+                && material.binding.probe_slot.is_some(),
+            absorption: o.absorption != Vec3::ZERO,
+            exit: {
+                let model = material.binding.exit;
+                let usable = model != ExitSurface::Mesh || material.binding.exit_map.is_some();
+                let index = if usable && !(o.reflectance >= 1.0) { model.shader_index() as u8 } else { 0 };
+                (index, o.internal_bounces.min(MAX_INTERNAL_BOUNCES) as u8)
+            },
+            search: match (material.lookup.sanitized().0, material.binding.probe_slot) {
+                (CubeLookup::Search { linear_steps, secant_steps }, Some(_)) => {
+                    Some((linear_steps as u8, secant_steps as u8))
+                }
+                _ => None,
+            },
+            neighbour: match material.binding.neighbour {
+                Some((_, shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. })))
+                    if material.trace_neighbour
+                        && material.binding.neighbour_environment.is_some()
+                        && material.binding.environment.is_some()
+                        && matches!(material.lookup.sanitized().0, CubeLookup::Search { .. })
+                        && material.binding.probe_slot.is_some() =>
+                {
+                    shape.shader_index() as u8
+                }
+                _ => 0,
+            },
+        }
+    }
+}
+
+impl RefractiveMaterialKey {
+    /// The shader definitions of this variant.
+    pub fn shader_defs(&self) -> Vec<ShaderDefVal> {
+        let mut defs = vec![
+            ShaderDefVal::UInt("PRISM_SAMPLES".into(), self.samples.max(1) as u32),
+            ShaderDefVal::UInt("PRISM_FRESNEL".into(), self.fresnel as u32),
+            ShaderDefVal::UInt("PRISM_MAX_SAMPLES".into(), MAX_SPECTRAL_SAMPLES as u32),
+        ];
+        for (on, name) in [
+            (self.mirror, "PRISM_MIRROR"),
+            (self.environment, "PRISM_ENVIRONMENT"),
+            (self.probe_environment, "PRISM_PROBE_ENVIRONMENT"),
+            (self.absorption, "PRISM_ABSORPTION"),
+        ] {
+            if on {
+                defs.push(name.into());
+            }
+        }
+        // Always defined: the preprocessor evaluates `#if` even inside an inactive `#ifdef`.
+        defs.push(ShaderDefVal::UInt("PRISM_EXIT".into(), self.exit.0 as u32));
+        defs.push(ShaderDefVal::UInt("PRISM_BOUNCES".into(), self.exit.1 as u32));
+        if self.exit.0 > 0 {
+            defs.push("PRISM_HAS_EXIT".into());
+        }
+        if self.search.is_some() {
+            defs.push("PRISM_SEARCH".into());
+        }
+        defs.push(ShaderDefVal::UInt("PRISM_NEIGHBOUR".into(), self.neighbour as u32));
+        if self.neighbour > 0 {
+            defs.push("PRISM_HAS_NEIGHBOUR".into());
+        }
+        // The mesh exit searches the object's own distance map, with the default steps when
+        // the environment is looked up from the centre.
+        let default_steps = (DEFAULT_SEARCH_STEPS.0 as u8, DEFAULT_SEARCH_STEPS.1 as u8);
+        if let Some((linear, secant)) = self.search.or((self.exit.0 == 3).then_some(default_steps)) {
+            defs.push(ShaderDefVal::UInt("PRISM_LINEAR_STEPS".into(), linear as u32));
+            defs.push(ShaderDefVal::UInt("PRISM_SECANT_STEPS".into(), secant as u32));
+        }
+        defs
+    }
+}
+
+impl Material for RefractiveMaterial {
+    fn fragment_shader() -> ShaderRef {
+        "embedded://bevy_prism/material/refractive.wgsl".into()
+    }
+
+    fn specialize(
+        _: &MaterialPipeline,
+        descriptor: &mut RenderPipelineDescriptor,
+        _: &MeshVertexBufferLayoutRef,
+        key: MaterialPipelineKey<Self>,
+    ) -> Result<(), SpecializedMeshPipelineError> {
+        // Back faces are drawn so that a camera inside the object sees its inside
+        // (refraction out of the denser medium, total internal reflection).
+        descriptor.primitive.cull_mode = None;
+        if let Some(fragment) = descriptor.fragment.as_mut() {
+            fragment.shader_defs.extend(key.bind_group_data.shader_defs());
+        }
+        Ok(())
+    }
+}
