@@ -89,14 +89,14 @@ fn simplified(original: &RefractiveMaterial) -> RefractiveMaterial {
         lookup,
         internal_bounces: 0,
         trace_neighbour: false,
-        binding: MaterialBinding {
-            neighbour: None,
-            neighbour_environment: None,
-            neighbour_sky: None,
-            ..original.binding.clone()
-        },
+        binding: twin_binding(&original.binding),
         ..original.clone()
     }
+}
+
+/// What a twin binds of its original's binding: all of it but the neighbour.
+fn twin_binding(original: &MaterialBinding) -> MaterialBinding {
+    MaterialBinding { neighbour: None, neighbour_environment: None, neighbour_sky: None, ..original.clone() }
 }
 
 /// The search mirrors use at most in captures. Not the centre lookup: a mirror that sees
@@ -157,6 +157,15 @@ pub(super) fn update_capture_twins(
                 copy
             }
         };
+        // The plugin rebinds originals in this frame's `bind_materials` (a probe's cubemap, or
+        // your own once it is usable or no longer): the copy follows at once, not on the next
+        // frame's asset event, so no capture draws an image its original no longer binds.
+        if let Some(original) = materials.get(&material.0)
+            && materials.get(&copy).is_some_and(|c| c.binding != twin_binding(&original.binding))
+        {
+            let updated = simplified(original);
+            let _ = materials.insert(copy.id(), updated);
+        }
         if let Some(&HasCaptureTwin(twin)) = twin
             && let Ok((_, _, mut twin_mesh, mut twin_material, twin_layers)) = twins.get_mut(twin)
         {
