@@ -6,7 +6,7 @@
 //! shows why a face costs more with 7 probes than with 1: each face of 7 draws 6 mirrors.
 //!
 //! ```text
-//! cargo run --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
+//! cargo run --features headless --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
 //!     [--light-clustering cpu|gpu] [--csv out.csv]
 //! ```
 //!

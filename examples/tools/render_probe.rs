@@ -1,7 +1,7 @@
 //! Renders the built-in probe scene headlessly to a PNG.
 //!
 //! ```text
-//! cargo run --example render_probe -- [--out render.png] [--size 256] [--frames 8] [--resolution 128]
+//! cargo run --features headless --example render_probe -- [--out render.png] [--size 256] [--frames 8] [--resolution 128]
 //! ```
 
 mod common;

@@ -7,7 +7,7 @@
 //! mean change. No path-traced reference is needed.
 //!
 //! ```text
-//! cargo run --release --all-features --example stability -- [--frames 60] [--csv out.csv] [--images DIR]
+//! cargo run --all-features --example stability -- [--frames 60] [--csv out.csv] [--images DIR]
 //! ```
 
 mod common;
