@@ -115,6 +115,16 @@ pub fn view_ray(rotation: Quat, fov: f32, width: u32, height: u32, x: u32, y: u3
     (rotation * Vec3::new(ndc_x * t * aspect, ndc_y * t, -1.0)).normalize()
 }
 
+/// Where a world point `p` falls in a `width × height` view with vertical field of view
+/// `fov` from `camera`, in pixels (the inverse of [`view_ray`]).
+pub fn project(camera: &Transform, fov: f32, width: u32, height: u32, p: Vec3) -> Vec2 {
+    let local = camera.rotation.inverse() * (p - camera.translation);
+    let t = (fov / 2.0).tan();
+    let aspect = width as f32 / height as f32;
+    let (u, v) = (local.x / (-local.z * t * aspect), local.y / (-local.z * t));
+    Vec2::new((u + 1.0) / 2.0 * width as f32, (1.0 - v) / 2.0 * height as f32)
+}
+
 /// [`view_ray`] of a square test view (field of view [`FOV`]).
 pub fn pixel_ray(camera: &Transform, x: u32, y: u32, size: u32) -> Vec3 {
     view_ray(camera.rotation, FOV, size, size, x, y)

@@ -11,7 +11,9 @@ use bevy::prelude::*;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
 use bevy_prism::prelude::*;
 
-use crate::common::dump;
+use bevy_prism::optics::luminance;
+
+use crate::common::{dump, project};
 
 #[allow(dead_code)]
 #[path = "../../examples/bake.rs"]
@@ -60,11 +62,7 @@ fn run(name: &str, frames: u32, systems: impl FnOnce(&mut App)) -> (LinearImage,
 
 /// The pixels within `radius` pixels of where `p` projects.
 fn disc(camera: &Transform, p: Vec3, radius: f32) -> Vec<(u32, u32)> {
-    let local = camera.rotation.inverse() * (p - camera.translation);
-    let tan = (PerspectiveProjection::default().fov / 2.0).tan();
-    let aspect = WIDTH as f32 / HEIGHT as f32;
-    let (u, v) = (local.x / (-local.z * tan * aspect), local.y / (-local.z * tan));
-    let (cx, cy) = ((u + 1.0) / 2.0 * WIDTH as f32, (1.0 - v) / 2.0 * HEIGHT as f32);
+    let Vec2 { x: cx, y: cy } = project(camera, PerspectiveProjection::default().fov, WIDTH, HEIGHT, p);
     let mut out = Vec::new();
     for y in 0..HEIGHT {
         for x in 0..WIDTH {
@@ -77,10 +75,6 @@ fn disc(camera: &Transform, p: Vec3, radius: f32) -> Vec<(u32, u32)> {
     out
 }
 
-fn luminance(p: Vec4) -> f32 {
-    0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z
-}
-
 /// What every example's image must be; `min_objects` probe objects must be on screen.
 #[track_caller]
 fn assert_is_the_scene(
@@ -89,7 +83,7 @@ fn assert_is_the_scene(
     min_objects: usize,
 ) {
     assert_eq!(image.non_finite_count(), 0, "{name}: NaN/Inf pixels");
-    let lum: Vec<f32> = image.pixels.iter().map(|p| luminance(*p)).collect();
+    let lum: Vec<f32> = image.pixels.iter().map(|p| luminance(p.truncate())).collect();
     let mean = lum.iter().sum::<f32>() / lum.len() as f32;
     let spread = (lum.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / lum.len() as f32).sqrt();
     assert!(mean > 0.05 && spread > 0.03, "{name}: mean luminance {mean}, spread {spread}: black or plain");
@@ -110,7 +104,7 @@ fn assert_is_the_scene(
         let radius = 0.35 / (distance * tan) * HEIGHT as f32 / 2.0;
         let pixels = disc(camera, *centre, radius);
         assert!(pixels.len() > 50, "{name}: the object at {centre} is off screen ({} pixels)", pixels.len());
-        let on: Vec<f32> = pixels.iter().map(|(x, y)| luminance(image.get(*x, *y))).collect();
+        let on: Vec<f32> = pixels.iter().map(|(x, y)| luminance(image.get(*x, *y).truncate())).collect();
         let brightest = on.iter().copied().fold(0.0, f32::max);
         let mean = on.iter().sum::<f32>() / on.len() as f32;
         let spread = (on.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / on.len() as f32).sqrt();

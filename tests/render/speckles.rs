@@ -10,7 +10,7 @@ use bevy::prelude::*;
 use bevy_prism::eval::first_scene::{self, FirstScene};
 use bevy_prism::eval::metrics;
 
-use crate::common::dump;
+use crate::common::{self, dump};
 
 /// Speckles allowed on each ball: the distance search as it was left 15 on the mirror.
 const MAX_SPECKLES: usize = 2;
@@ -60,9 +60,6 @@ fn the_first_scene_has_no_speckles() {
 
 /// The pixel a world point falls in.
 fn project(scene: &FirstScene, camera: &Transform, p: Vec3) -> (u32, u32) {
-    let local = camera.rotation.inverse() * (p - camera.translation);
-    let tan = (PerspectiveProjection::default().fov / 2.0).tan();
-    let aspect = scene.width as f32 / scene.height as f32;
-    let (u, v) = (local.x / (-local.z * tan * aspect), local.y / (-local.z * tan));
-    (((u + 1.0) / 2.0 * scene.width as f32) as u32, ((1.0 - v) / 2.0 * scene.height as f32) as u32)
+    let at = common::project(camera, PerspectiveProjection::default().fov, scene.width, scene.height, p);
+    (at.x as u32, at.y as u32)
 }
