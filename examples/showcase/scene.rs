@@ -7,7 +7,7 @@
 //! Shared by the showcase example (windowed and `--headless`) and its smoke test.
 
 #[path = "../tools/common/checker.rs"]
-mod checker;
+pub mod checker;
 
 use bevy::asset::LoadState;
 use bevy::gltf::GltfAssetLabel;

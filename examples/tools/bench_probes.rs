@@ -5,9 +5,15 @@
 //! with `CaptureShading::Full` (captures draw the full material of the other mirrors), which
 //! shows why a face costs more with 7 probes than with 1: each face of 7 draws 6 mirrors.
 //!
+//!
+//! `--rough-pairs N` instead measures what roughness costs: a mirror and a glass sphere near
+//! the camera, timed alternately at roughness 0 and 0.3 (N pairs, one run), with their probes
+//! paused (the shading alone) and rendering every face every frame (the shading and one GGX
+//! filter pass per probe per frame).
+//!
 //! ```text
 //! cargo run --features headless --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
-//!     [--light-clustering cpu|gpu] [--csv out.csv]
+//!     [--light-clustering cpu|gpu] [--rough-pairs 5] [--csv out.csv]
 //! ```
 //!
 //! Times are medians of wall-clock frame times (simulation, rendering and waiting for the GPU)
@@ -45,9 +51,88 @@ struct Args {
     /// passes in every view)
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
     light_clustering: String,
+    /// Measure rough against smooth materials instead, in this many alternating pairs
+    #[arg(long)]
+    rough_pairs: Option<u32>,
     /// CSV to write
     #[arg(long)]
     csv: Option<String>,
+}
+
+/// Median frame time (ms) of `frames` frames, after `warm` untimed ones.
+fn median_frame(r: &mut HeadlessRenderer, warm: u32, frames: u32) -> f64 {
+    r.step(warm);
+    let mut times: Vec<f64> = (0..frames)
+        .map(|_| {
+            let start = Instant::now();
+            r.step(1);
+            start.elapsed().as_secs_f64() * 1000.0
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// Rough (0.3) against smooth materials, alternating, with probes paused and every frame; one
+/// CSV row per pair and mode.
+fn rough_pairs(size: u32, frames: u32, pairs: u32, resolution: u32) -> (String, String) {
+    let mut r = HeadlessRenderer::new(size, size);
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    scene::spawn(r.world_mut(), resolution, false);
+    let mut materials = Vec::new();
+    for (x, material) in [(-0.45, RefractiveMaterial::mirror()), (0.45, RefractiveMaterial::glass())] {
+        let world = r.world_mut();
+        let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.4).mesh().uv(64, 32));
+        let handle = world.resource_mut::<Assets<RefractiveMaterial>>().add(material);
+        materials.push(handle.clone());
+        world.spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(handle),
+            ReflectionProbe { resolution, ..default() },
+            Transform::from_xyz(x, 1.5, -0.5),
+        ));
+    }
+    let camera = r.main_camera();
+    r.world_mut()
+        .spawn((camera, Transform::from_xyz(0.0, 1.6, 1.2).looking_at(Vec3::new(0.0, 1.5, -0.5), Vec3::Y)));
+    let set = |r: &mut HeadlessRenderer, roughness: f32, update: ProbeUpdate| {
+        let world = r.world_mut();
+        for h in &materials {
+            world.resource_mut::<Assets<RefractiveMaterial>>().get_mut(h).unwrap().roughness = roughness;
+        }
+        let mut q = world.query::<&mut ReflectionProbe>();
+        for mut p in q.iter_mut(world) {
+            p.update = update;
+        }
+    };
+    // Compile both variants and fill both filters before timing.
+    for roughness in [0.3, 0.0] {
+        set(&mut r, roughness, ProbeUpdate::EveryFrame);
+        r.settle(30);
+        r.step(4);
+    }
+    let mut csv = String::new();
+    let mut table = String::new();
+    for (mode, update) in [("paused", ProbeUpdate::Paused), ("every_frame", ProbeUpdate::EveryFrame)] {
+        let mut ratios = Vec::new();
+        for pair in 0..pairs {
+            set(&mut r, 0.0, update);
+            let smooth = median_frame(&mut r, 4, frames);
+            set(&mut r, 0.3, update);
+            let rough = median_frame(&mut r, 4, frames);
+            let filtered = r.world().resource::<bevy_prism::LightStats>().rough_only;
+            ratios.push(rough / smooth);
+            csv += &format!("{mode},{pair},{smooth:.3},{rough:.3},{:.4},{filtered}\n", rough / smooth);
+        }
+        ratios.sort_by(f64::total_cmp);
+        table += &format!(
+            "| {mode} | {pairs} | {:.3} | {:.3} | {:.3} |\n",
+            ratios[0],
+            ratios[ratios.len() / 2],
+            ratios[ratios.len() - 1]
+        );
+    }
+    (csv, table)
 }
 
 struct Measurement {
@@ -90,22 +175,14 @@ fn measure(
     let camera = r.main_camera();
     r.world_mut().spawn((camera, scene::camera_transform()));
     r.settle(30);
-    r.step(2);
-    let mut times: Vec<f64> = (0..frames)
-        .map(|_| {
-            let start = Instant::now();
-            r.step(1);
-            start.elapsed().as_secs_f64() * 1000.0
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
+    let median_ms = median_frame(&mut r, 2, frames);
     let stats = r.world().resource::<ProbeStats>().clone();
     (
         Measurement {
             probes,
             shading,
             resolution,
-            median_ms: times[times.len() / 2],
+            median_ms,
             faces: stats.faces_rendered,
             texture_bytes: stats.texture_bytes,
         },
@@ -128,6 +205,27 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    if let Some(pairs) = args.rough_pairs {
+        let resolution = args.resolutions.first().copied().unwrap_or(64);
+        let (rows, table) = rough_pairs(args.size, args.frames, pairs.max(1), resolution);
+        let adapter = HeadlessRenderer::new(8, 8).adapter_name();
+        println!("adapter: {adapter}");
+        println!(
+            "main view {0}x{0}, probes {resolution}², roughness 0.3 ÷ 0, {1} frames per median\n",
+            args.size, args.frames
+        );
+        println!("| probes | pairs | min | median | max |\n|---|---:|---:|---:|---:|\n{table}");
+        if let Some(path) = args.csv {
+            let data = rows.lines().map(|l| format!("\"{adapter}\",{l}\n")).collect::<String>();
+            let csv = format!("adapter,mode,pair,smooth_ms,rough_ms,ratio,rough_only_probes\n{data}");
+            if let Err(e) = std::fs::write(&path, csv) {
+                eprintln!("error: cannot write {path}: {e}");
+                return ExitCode::FAILURE;
+            }
+            println!("wrote {path}");
+        }
+        return ExitCode::SUCCESS;
+    }
     let (base, adapter) = measure(args.size, args.frames, 0, 0, simple, clustering);
     let mut rows = vec![base];
     for &res in &args.resolutions {

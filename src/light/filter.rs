@@ -44,6 +44,8 @@ pub(super) struct EnvironmentFilter {
     pub(super) primed: bool,
     /// A one-off filter with [`Replaces`] that ran: its light is ready to take over.
     pub(super) done: bool,
+    /// A pass was seen to run into these maps: they hold a filtered cubemap.
+    pub(super) ran: bool,
 }
 
 impl EnvironmentFilter {
@@ -58,6 +60,7 @@ impl EnvironmentFilter {
             once: true,
             primed: false,
             done: false,
+            ran: false,
         }
     }
 }
@@ -100,6 +103,7 @@ pub(super) fn run_filters(
         if let Some(at) = filter.requested {
             if ran.iter().any(|&(e, f)| e == entity && f >= at) {
                 filter.requested = None;
+                filter.ran = true;
                 stats.filtered += 1;
             } else if frame.0 >= at + 2 {
                 // The render world answers within two frames (one more with pipelined

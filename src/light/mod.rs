@@ -18,6 +18,14 @@
 //! filtering at all.
 //! [`LightStats`] counts the filter passes that ran.
 //!
+//! ## Rough materials
+//! The same filtered mip chain is what a rough [`RefractiveMaterial`](crate::RefractiveMaterial)
+//! reads ([`optics::rough`](crate::optics::rough)): a probe that rough materials sample
+//! ([`RoughReaders`]) is filtered on the same frames as a probe light — one pass per refreshed
+//! cubemap serves both — and, without a [`ProbeLight`], lights nothing. Its chain is published
+//! on the probe as [`GgxChain`] once a pass has filled it. A probe nothing rough reads and with
+//! no light costs no filtering.
+//!
 //! ## Timing
 //! The filter runs before this frame's captures, so `StandardMaterial` sees the cubemap as it
 //! was at the end of frame *t − 1* (one frame later than a `RefractiveMaterial` on the probe,
@@ -149,13 +157,30 @@ pub struct LightStats {
     pub lights: u32,
     /// Filter passes requested this frame (they run in this frame's render).
     pub filtering: u32,
-    /// Filter passes requested and seen to run since startup (in the render world).
+    /// Filter passes requested and seen to run since startup (in the render world), for probe
+    /// lights and rough materials.
     pub filtered: u64,
+    /// Probes filtered only because rough materials read them (no [`ProbeLight`]).
+    pub rough_only: u32,
 }
 
-/// On a probe with a [`ProbeLight`] whose light-probe entity exists.
+/// On a probe with a [`ProbeLight`] or [`RoughReaders`] whose light-probe entity exists.
 #[derive(Component, Clone, Copy, Debug)]
 struct LitBy;
+
+/// On a probe whose cubemap rough materials read (set by the material module): its cubemap
+/// is filtered with the GGX lobe whenever it changes, as a [`ProbeLight`]'s is.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct RoughReaders;
+
+/// On a probe filtered for a light or rough materials: the GGX-prefiltered mip chain of its
+/// cubemap (Bevy's specular map: level `k` at perceptual roughness `k / (levels − 1)`),
+/// present once a filter pass has filled it.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub(crate) struct GgxChain(pub Handle<Image>);
+
+/// A probe filtered for either reason.
+type Filtered = Or<(With<ProbeLight>, With<RoughReaders>)>;
 
 /// Frames a rewritten face waits for the rest of its cubemap before the light is filtered
 /// anyway.
@@ -183,6 +208,8 @@ struct ProbeLightState {
     swap: Option<(Entity, AssetId<Image>)>,
     /// A filter pass owed while the job runs.
     owed: bool,
+    /// Filtered for rough materials only: no light (as configured).
+    filter_only: bool,
 }
 
 /// Adds [`ProbeLight`]; added by [`PrismPlugin`](crate::PrismPlugin).
@@ -197,7 +224,14 @@ impl Plugin for ProbeLightPlugin {
             .insert_resource(log.clone())
             .add_systems(
                 PostUpdate,
-                (despawn_orphans, spawn_lights, update_lights, filter::run_filters, cameras::light_cameras)
+                (
+                    despawn_orphans,
+                    spawn_lights,
+                    update_lights,
+                    filter::run_filters,
+                    publish_chains,
+                    cameras::light_cameras,
+                )
                     .chain()
                     .after(ProbeSystems::Update)
                     .before(VisibilitySystems::CheckVisibility),
@@ -217,16 +251,18 @@ impl Plugin for ProbeLightPlugin {
     }
 }
 
-/// A light is filtered from every face of its probe's cubemap, seen or not by the cameras.
-fn read_whole_cubemaps(lights: Query<Entity, With<ProbeLight>>, mut whole: MessageWriter<WholeCubemapRead>) {
+/// A light (and a chain) is filtered from every face of its probe's cubemap, seen or not by
+/// the cameras.
+fn read_whole_cubemaps(lights: Query<Entity, Filtered>, mut whole: MessageWriter<WholeCubemapRead>) {
     whole.write_batch(lights.iter().map(WholeCubemapRead));
 }
 
-/// Removes the light of a probe that lost its [`ProbeLight`] or was despawned.
+/// Removes the light of a probe that lost its [`ProbeLight`] (and its rough readers) or was
+/// despawned.
 fn despawn_orphans(
     mut commands: Commands,
     lights: Query<(Entity, &ProbeLightState)>,
-    probes: Query<(), With<ProbeLight>>,
+    probes: Query<(), Filtered>,
 ) {
     for (light, state) in &lights {
         if probes.get(state.probe).is_err() {
@@ -235,14 +271,14 @@ fn despawn_orphans(
                 commands.entity(job).despawn();
             }
             if let Ok(mut probe) = commands.get_entity(state.probe) {
-                probe.try_remove::<LitBy>();
+                probe.try_remove::<(LitBy, GgxChain)>();
             }
         }
     }
 }
 
 /// Gives each new [`ProbeLight`] its light-probe entity (lit once its cubemap exists).
-fn spawn_lights(mut commands: Commands, probes: Query<Entity, (With<ProbeLight>, Without<LitBy>)>) {
+fn spawn_lights(mut commands: Commands, probes: Query<Entity, (Filtered, Without<LitBy>)>) {
     for probe in &probes {
         commands.spawn((
             Name::new("probe light"),
@@ -259,6 +295,7 @@ fn spawn_lights(mut commands: Commands, probes: Query<Entity, (With<ProbeLight>,
                 position: Vec3::ZERO,
                 swap: None,
                 owed: false,
+                filter_only: false,
             },
         ));
         commands.entity(probe).insert(LitBy);
@@ -285,7 +322,7 @@ fn update_lights(
     mut stats: ResMut<LightStats>,
     probes: Query<
         (
-            Ref<ProbeLight>,
+            Option<Ref<ProbeLight>>,
             &GlobalTransform,
             Option<&ProbeCubemap>,
             Option<&ProbeSchedule>,
@@ -306,16 +343,28 @@ fn update_lights(
     let probes_supported =
         probes_supported.get_or_insert_with(|| device.is_some_and(|d| reflection_probes_supported(&d)));
     stats.lights = 0;
+    stats.rough_only = 0;
     for (light, mut state, mut transform, mut global, mut visibility, env, filter, light_layers) in
         &mut lights
     {
         let Ok((settings, probe_global, cube, schedule, sky, layers, baked)) = probes.get(state.probe) else {
             continue;
         };
-        stats.lights += 1;
+        // Without a ProbeLight the probe is filtered for its rough readers only: no light.
+        let filter_only = settings.is_none();
+        let changed = settings.as_ref().is_some_and(|s| s.is_changed()) || filter_only != state.filter_only;
+        let settings = settings.map_or_else(
+            || ProbeLight { volume: LightVolume::Cameras, ..default() },
+            |s| ProbeLight::clone(&s),
+        );
+        if filter_only {
+            stats.rough_only += 1;
+        } else {
+            stats.lights += 1;
+        }
         let valid = settings.validate();
         if let Err(why) = &valid
-            && settings.is_changed()
+            && changed
         {
             warn!("ProbeLight on {}: {why}; the probe lights nothing", state.probe);
         }
@@ -328,7 +377,7 @@ fn update_lights(
         let size = match settings.volume {
             LightVolume::Cube(size) if *probes_supported => Some(size),
             LightVolume::Cube(_) => {
-                if settings.is_changed() {
+                if changed {
                     warn!(
                         "ProbeLight on {}: this adapter has no texture binding arrays, so Bevy 0.19 \
                          disables reflection probes; lighting through the cameras instead",
@@ -350,7 +399,7 @@ fn update_lights(
             global.set_if_neq(GlobalTransform::from(placed));
         }
         let wanted_layers = layers.map_or_else(RenderLayers::default, |l| l.clone());
-        if !state.configured || settings.is_changed() || light_layers != Some(&wanted_layers) {
+        if !state.configured || changed || light_layers != Some(&wanted_layers) {
             let mut entity = commands.entity(light);
             entity.insert(wanted_layers);
             if let Some(size) = size {
@@ -364,7 +413,8 @@ fn update_lights(
             } else {
                 entity.remove::<(LightProbe, ParallaxCorrection)>();
             }
-            state.cameras = size.is_none();
+            state.cameras = size.is_none() && !filter_only;
+            state.filter_only = filter_only;
             state.configured = true;
         }
         state.lit = true;
@@ -418,6 +468,7 @@ fn update_lights(
                         let taken = EnvironmentFilter {
                             pending: state.owed,
                             once: false,
+                            ran: true,
                             ..EnvironmentFilter::new(cube.image.clone(), cube.resolution)
                         };
                         commands.entity(light).insert((light_maps, taken));
@@ -450,7 +501,28 @@ fn update_lights(
                     .insert((maps, EnvironmentFilter { pending: captured, once: false, ..targets }));
             }
         }
-        visibility.set_if_neq(Visibility::Inherited);
+        visibility.set_if_neq(if filter_only { Visibility::Hidden } else { Visibility::Inherited });
+    }
+}
+
+/// Puts each filtered probe's current chain on it ([`GgxChain`]) once a pass has filled it.
+fn publish_chains(
+    mut commands: Commands,
+    lights: Query<(&ProbeLightState, Option<&EnvironmentMapLight>, Option<&EnvironmentFilter>)>,
+    probes: Query<Option<&GgxChain>, With<LitBy>>,
+) {
+    for (state, env, filter) in &lights {
+        let Ok(current) = probes.get(state.probe) else { continue };
+        let chain = match (env, filter) {
+            (Some(env), Some(filter)) if filter.ran => Some(GgxChain(env.specular_map.clone())),
+            _ => None,
+        };
+        if current != chain.as_ref() {
+            match chain {
+                Some(chain) => commands.entity(state.probe).insert(chain),
+                None => commands.entity(state.probe).remove::<GgxChain>(),
+            };
+        }
     }
 }
 

@@ -49,6 +49,13 @@ pub struct RefractiveMaterial {
     /// Mirror reflectance `ρ` added on top of Fresnel: `F' = ρ + (1 − ρ)F`. 1 is a perfect
     /// mirror, 0 a bare dielectric. Range `[0, 1]`.
     pub reflectance: f32,
+    /// Perceptual roughness, as `StandardMaterial`'s (GGX `α = roughness²`): 0 is a perfect
+    /// mirror or clear glass, higher values blur reflection and refraction (brushed metal,
+    /// frosted glass). A rough material reads its probe's cubemap prefiltered with the GGX lobe
+    /// (filtered on the frames the cubemap changed; see the [module docs](crate::optics::rough)
+    /// for what rough transmission approximates). Range `[0, 1]`: NaN and negative values
+    /// become 0, values above 1 become 1.
+    pub roughness: f32,
     /// Index of refraction `n_d` (at 587.6 nm). 1 is air: no bending, no Fresnel reflection.
     /// Range `[1, 4]`: values below 1 (which would need a denser outside medium), zero,
     /// negative or NaN values become 1, values above 4 become 4.
@@ -121,6 +128,9 @@ pub struct MaterialBinding {
     pub environment: Option<Handle<Image>>,
     /// The probe's skybox, for rays that escape everything the probe captured.
     pub sky: Option<Handle<Image>>,
+    /// For a rough material: the cubemap prefiltered with the GGX lobe (the probe's, filtered
+    /// once it was; until then, and for a cubemap of your own, `environment` and its mips).
+    pub rough_environment: Option<Handle<Image>>,
     /// The probe's row in the probe table (`None`: no probe, lookups from the cubemap's
     /// centre).
     pub probe_slot: Option<u32>,
@@ -148,6 +158,7 @@ impl Default for MaterialBinding {
         Self {
             environment: None,
             sky: None,
+            rough_environment: None,
             probe_slot: None,
             exit: ExitSurface::None,
             exit_map: None,
@@ -173,6 +184,7 @@ impl RefractiveMaterial {
             base_color_mix: 0.0,
             tint: Color::WHITE,
             reflectance: 1.0,
+            roughness: 0.0,
             ior: 1.0,
             abbe: f32::INFINITY,
             dispersion: DispersionSampling::PerChannel,
@@ -238,6 +250,8 @@ impl RefractiveMaterial {
         );
         let r = m.reflectance;
         fix("reflectance", &mut m.reflectance, (0.0..=1.0).contains(&r), if r > 1.0 { 1.0 } else { 0.0 });
+        let rough = m.roughness;
+        fix("roughness", &mut m.roughness, (0.0..=1.0).contains(&rough), if rough > 1.0 { 1.0 } else { 0.0 });
         let mix = m.base_color_mix;
         fix(
             "base_color_mix",
@@ -321,6 +335,7 @@ impl RefractiveMaterial {
             thickness: m.thickness,
             internal_bounces: m.internal_bounces,
             environment_mean: Vec3::ZERO,
+            roughness: m.roughness,
         }
     }
 }

@@ -20,6 +20,7 @@ use bevy::render::storage::ShaderBuffer;
 
 use super::environment::CubemapCheck;
 use super::{MaterialBinding, RefractiveMaterial, UseProbe};
+use crate::light::{GgxChain, RoughReaders};
 use crate::optics::ExitSurface;
 use crate::probe::{ProbeCubemap, ProbeSampler, ProbeSky, ReflectionProbe};
 
@@ -235,19 +236,27 @@ fn nearest_neighbour(table: &ProbeTable, probe: Entity, mirror: bool) -> Option<
 }
 
 /// Tags every entity drawn with a [`RefractiveMaterial`] as sampling its probe
-/// ([`ProbeSampler`]), before the probes' scheduler decides which faces are needed.
+/// ([`ProbeSampler`]), and the probes rough materials read ([`RoughReaders`]: their cubemaps
+/// are GGX-filtered), before the probes' scheduler decides which faces are needed.
 pub(super) fn tag_samplers(
     mut commands: Commands,
     objects: Query<
         (Entity, &MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&ProbeSampler>),
         Without<super::capture_twins::CaptureTwin>,
     >,
-    probes: Query<(), With<ReflectionProbe>>,
+    probes: Query<(Entity, Has<RoughReaders>), With<ReflectionProbe>>,
     parents: Query<&ChildOf>,
     materials: Res<Assets<RefractiveMaterial>>,
+    mut rough: Local<HashSet<Entity>>,
 ) {
+    rough.clear();
     for (entity, handle, use_probe, sampler) in &objects {
         let Some(material) = materials.get(&handle.0) else { continue };
+        if material.sanitized().0.roughness > 0.0
+            && let Some(p) = probe_of(entity, use_probe, &parents, |e| probes.contains(e))
+        {
+            rough.insert(p);
+        }
         let new = probe_of(entity, use_probe, &parents, |e| probes.contains(e))
             .filter(|p| probes.contains(*p))
             .map(|probe| ProbeSampler {
@@ -262,6 +271,17 @@ pub(super) fn tag_samplers(
             };
         }
     }
+    for (probe, tagged) in &probes {
+        match (tagged, rough.contains(&probe)) {
+            (false, true) => {
+                commands.entity(probe).insert(RoughReaders);
+            }
+            (true, false) => {
+                commands.entity(probe).remove::<RoughReaders>();
+            }
+            _ => {}
+        }
+    }
 }
 
 /// Points each material at its entity's probe (cubemap, sky, table slot) and exit model. A
@@ -274,7 +294,7 @@ pub(super) fn bind_materials(
         (Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&Mesh3d>),
         Without<super::capture_twins::CaptureTwin>,
     >,
-    probes: Query<&ProbeCubemap, With<ProbeSky>>,
+    probes: Query<(&ProbeCubemap, Option<&GgxChain>), With<ProbeSky>>,
     parents: Query<&ChildOf>,
     table: Res<ProbeTable>,
     meshes: Res<Assets<Mesh>>,
@@ -335,7 +355,7 @@ pub(super) fn bind_materials(
             .filter(|_| material.trace_neighbour)
             .and_then(|p| nearest_neighbour(&table, p, material.optics().reflectance >= 1.0))
             .and_then(|(q, shape)| {
-                let cube = probes.get(q).ok()?;
+                let (cube, _) = probes.get(q).ok()?;
                 Some(((*table.slots.get(&q)?, shape), cube.image.clone(), table.skyboxes.get(&q).cloned()))
             });
         let probe = probe_entity.and_then(|p| Some((p, probes.get(p).ok()?)));
@@ -369,16 +389,24 @@ pub(super) fn bind_materials(
             // Until its exit map is built, the object refracts at one interface.
             exit = ExitSurface::None;
         }
-        // With a probe, its cubemap, sky and row; without, your own cubemap while usable.
-        let (environment, sky, probe_slot) = match probe {
-            Some((p, cube)) => {
-                (Some(cube.image.clone()), table.skyboxes.get(&p).cloned(), table.slots.get(&p).copied())
-            }
-            None => (own_cubemaps.usable(handle.id(), entity, &material.environment), None, None),
+        // With a probe, its cubemap, sky and row; without, your own cubemap while usable. A
+        // rough material reads the probe's GGX chain once it is filtered (the cubemap's own
+        // mips until then).
+        let (environment, sky, probe_slot, chain) = match probe {
+            Some((p, (cube, chain))) => (
+                Some(cube.image.clone()),
+                table.skyboxes.get(&p).cloned(),
+                table.slots.get(&p).copied(),
+                chain.map(|c| c.0.clone()),
+            ),
+            None => (own_cubemaps.usable(handle.id(), entity, &material.environment), None, None, None),
         };
+        let rough_environment =
+            (material.sanitized().0.roughness > 0.0).then(|| chain.or_else(|| environment.clone())).flatten();
         let binding = MaterialBinding {
             environment,
             sky,
+            rough_environment,
             probe_slot,
             exit,
             exit_map_sphere: exit_map.as_ref().map_or(Vec4::ZERO, |(_, sphere)| *sphere),

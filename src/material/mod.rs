@@ -34,7 +34,13 @@
 //!   `attenuation_color` after `attenuation_distance`, along each inner segment of the path
 //!   (with no exit surface: `thickness · cos θt`, exact for a sphere of diameter `thickness`),
 //!   and over the eye distance when the eye is inside.
-//! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·through), base_color, base_color_mix)`.
+//! - **Roughness** ([`RefractiveMaterial::roughness`], GGX `α = roughness²`): every ray reads
+//!   the probe's cubemap prefiltered with the GGX lobe at the point its search found, the
+//!   reflection along the lobe's dominant direction and refracted rays with the narrower lobe
+//!   a rough interface gives them, and the surface keeps the lobe's single-scattering albedo
+//!   (Walter et al. 2007; Karis 2013's split sum; see [`optics::rough`]).
+//! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·through), base_color, base_color_mix)`
+//!   (times the albedo `E(μ, α)` when rough).
 //!
 //! Every formula has a CPU twin in [`optics`](crate::optics)
 //! ([`optics::SurfaceOptics::shade_through`] is the whole fragment shader), which the tests use
@@ -108,6 +114,7 @@ impl Plugin for RefractiveMaterialPlugin {
     fn finish(&self, app: &mut App) {
         if let Some(mut images) = app.world_mut().get_resource_mut::<Assets<Image>>() {
             let _ = images.insert(pipeline::NEAREST_SAMPLER.id(), pipeline::nearest_sampler_image());
+            let _ = images.insert(pipeline::ALBEDO_TABLE.id(), pipeline::albedo_table_image());
         }
     }
 }

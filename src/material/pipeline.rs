@@ -18,7 +18,7 @@ use super::MAX_INTERNAL_BOUNCES;
 use super::RefractiveMaterial;
 use super::binding::PROBE_TABLE;
 use crate::optics::lookup::DEFAULT_SEARCH_STEPS;
-use crate::optics::{CubeLookup, ExitSurface, MAX_SPECTRAL_SAMPLES};
+use crate::optics::{self, CubeLookup, ExitSurface, MAX_SPECTRAL_SAMPLES};
 
 /// A 1×1 cube image whose only job is its nearest-texel sampler, bound beside every
 /// material's cubemap: the distance search must read each texel's own distance, never a blend
@@ -43,6 +43,47 @@ pub(super) fn nearest_sampler_image() -> Image {
     image
 }
 
+/// The GGX albedo table of rough materials ([`optics::rough::albedo_table`]) as an
+/// `R16Float` image (filterable everywhere, unlike `R32Float`), whose linear clamp-to-edge sampler also reads the prefiltered cubemap
+/// (trilinear between its levels, whatever sampler the app makes the default).
+pub(crate) const ALBEDO_TABLE: Handle<Image> =
+    bevy::asset::uuid_handle!("0c6f3a94-7d21-4b8e-9a5f-3e18d2c7b640");
+
+pub(super) fn albedo_table_image() -> Image {
+    use bevy::image::{ImageAddressMode, ImageSampler, ImageSamplerDescriptor};
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+    let n = optics::rough::ALBEDO_TABLE_SIZE as u32;
+    let data: Vec<u8> = optics::rough::table().iter().flat_map(|v| half_bits(*v).to_le_bytes()).collect();
+    let mut image = Image::new(
+        Extent3d { width: n, height: n, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        data,
+        TextureFormat::R16Float,
+        bevy::asset::RenderAssetUsages::RENDER_WORLD,
+    );
+    image.sampler = ImageSampler::Descriptor(ImageSamplerDescriptor {
+        address_mode_u: ImageAddressMode::ClampToEdge,
+        address_mode_v: ImageAddressMode::ClampToEdge,
+        address_mode_w: ImageAddressMode::ClampToEdge,
+        ..ImageSamplerDescriptor::linear()
+    });
+    image
+}
+
+/// The half float nearest to `v`, for `v` in `[0, 1]` (the table's range; values below the
+/// smallest normal half become 0).
+fn half_bits(v: f32) -> u16 {
+    let v = v.clamp(0.0, 1.0);
+    if v < 6.2e-5 {
+        return 0;
+    }
+    let bits = v.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127 + 15;
+    let mantissa = bits & 0x7f_ffff;
+    // Round to nearest; a carry out of the mantissa correctly bumps the exponent.
+    (((exponent as u32) << 10) + ((mantissa + 0x1000) >> 13)) as u16
+}
+
 /// Uniform data of a [`RefractiveMaterial`], laid out as the shader's `RefractiveMaterial`.
 #[derive(Clone, Default, ShaderType)]
 pub(crate) struct RefractiveMaterialUniform {
@@ -65,6 +106,8 @@ pub(crate) struct RefractiveMaterialUniform {
     pub exit_b: Vec4,
     /// Row of the probe table of the neighbour traced through (0 without one).
     pub neighbour_slot: u32,
+    /// Perceptual roughness (read only by the rough variant, [`RefractiveMaterialKey::rough`]).
+    pub roughness: f32,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -95,6 +138,7 @@ impl RefractiveMaterial {
                 _ => Vec4::ZERO,
             },
             neighbour_slot: self.binding.neighbour.map_or(0, |(slot, _)| slot),
+            roughness: o.roughness,
             samples,
         }
     }
@@ -124,6 +168,12 @@ pub struct RefractiveBindings {
     neighbour_environment: Option<Handle<Image>>,
     #[texture(9, dimension = "cube")]
     neighbour_sky: Option<Handle<Image>>,
+    #[texture(10, dimension = "cube")]
+    rough_environment: Option<Handle<Image>>,
+    /// Carries the linear sampler the rough lookups read with.
+    #[texture(11)]
+    #[sampler(12)]
+    albedo_table: Handle<Image>,
 }
 
 impl AsBindGroup for RefractiveMaterial {
@@ -155,6 +205,8 @@ impl AsBindGroup for RefractiveMaterial {
             nearest_sampler: NEAREST_SAMPLER,
             neighbour_environment: b.neighbour_environment.clone(),
             neighbour_sky: b.neighbour_sky.clone(),
+            rough_environment: b.rough_environment.clone(),
+            albedo_table: ALBEDO_TABLE,
         }
         .unprepared_bind_group(layout, render_device, param, force_no_bindless)
     }
@@ -198,6 +250,9 @@ pub struct RefractiveMaterialKey {
     pub exit: (u8, u8),
     /// [`ExitSurface::shader_index`] of the neighbour traced through (0: none; 1 sphere, 2 box).
     pub neighbour: u8,
+    /// Roughness above 0 with a cubemap bound: rays read the GGX-prefiltered cubemap. A smooth
+    /// material's variant has no rough code at all, so it renders exactly as without it.
+    pub rough: bool,
 }
 
 impl From<&RefractiveMaterial> for RefractiveMaterialKey {
@@ -235,6 +290,7 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
                 }
                 _ => 0,
             },
+            rough: o.roughness > 0.0 && material.binding.environment.is_some(),
         }
     }
 }
@@ -252,6 +308,7 @@ impl RefractiveMaterialKey {
             (self.environment, "PRISM_ENVIRONMENT"),
             (self.probe_environment, "PRISM_PROBE_ENVIRONMENT"),
             (self.absorption, "PRISM_ABSORPTION"),
+            (self.rough, "PRISM_ROUGH"),
         ] {
             if on {
                 defs.push(name.into());
@@ -299,5 +356,42 @@ impl Material for RefractiveMaterial {
             fragment.shader_defs.extend(key.bind_group_data.shader_defs());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_floats_of_the_albedo_table() {
+        assert_eq!(half_bits(1.0), 0x3c00);
+        assert_eq!(half_bits(0.5), 0x3800);
+        assert_eq!(half_bits(0.0), 0);
+        // 0.3 is 0x34cd in binary16 (round to nearest).
+        assert_eq!(half_bits(0.3), 0x34cd);
+    }
+
+    #[test]
+    fn only_a_rough_material_with_a_cubemap_gets_the_rough_variant() {
+        let cube = Handle::<Image>::default();
+        let bound = |roughness: f32| {
+            let mut m = RefractiveMaterial { roughness, ..RefractiveMaterial::mirror() };
+            m.binding.environment = Some(cube.clone());
+            RefractiveMaterialKey::from(&m)
+        };
+        let smooth = bound(0.0);
+        assert!(!smooth.rough);
+        assert!(
+            !smooth
+                .shader_defs()
+                .iter()
+                .any(|d| matches!(d, ShaderDefVal::Bool(name, _) if name == "PRISM_ROUGH"))
+        );
+        assert!(bound(0.3).rough);
+        // Clamped to smooth: NaN and negative roughness.
+        assert!(!bound(f32::NAN).rough && !bound(-1.0).rough);
+        // Nothing bound: nothing to read a lobe from.
+        assert!(!RefractiveMaterialKey::from(&RefractiveMaterial { roughness: 0.5, ..default() }).rough);
     }
 }

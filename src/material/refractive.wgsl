@@ -10,6 +10,7 @@
 #import bevy_prism::lookup
 #import bevy_prism::exit
 #import bevy_prism::neighbour
+#import bevy_prism::rough
 
 // The material's discrete settings are shader definitions (`RefractiveMaterialKey`), so no
 // branch or loop bound depends on the uniform buffer: PRISM_SAMPLES, PRISM_FRESNEL,
@@ -17,7 +18,8 @@
 // with PRISM_BOUNCES, the search
 // steps PRISM_LINEAR_STEPS and PRISM_SECANT_STEPS, and the flags PRISM_MIRROR,
 // PRISM_ENVIRONMENT, PRISM_ABSORPTION, PRISM_SEARCH (the environment is searched), and
-// PRISM_HAS_NEIGHBOUR with PRISM_NEIGHBOUR (1 sphere, 2 box: the neighbour traced through).
+// PRISM_HAS_NEIGHBOUR with PRISM_NEIGHBOUR (1 sphere, 2 box: the neighbour traced through),
+// and PRISM_ROUGH (roughness above 0: rays read the GGX-prefiltered cubemap, optics::rough).
 
 struct RefractiveMaterial {
     base_color: vec4<f32>,
@@ -34,6 +36,8 @@ struct RefractiveMaterial {
     exit_b: vec4<f32>,
     // Row of the probe table of the neighbour traced through.
     neighbour_slot: u32,
+    // Perceptual roughness (read by the rough variant only).
+    roughness: f32,
     // Per wavelength sample: xyz = RGB weight, w = index of refraction.
     samples: array<vec4<f32>, #{PRISM_MAX_SAMPLES}>,
 }
@@ -49,6 +53,11 @@ struct RefractiveMaterial {
 // The neighbour's probe cubemap and sky.
 @group(#{MATERIAL_BIND_GROUP}) @binding(8) var neighbour_environment: texture_cube<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(9) var neighbour_sky: texture_cube<f32>;
+// A rough material's cubemap prefiltered with the GGX lobe, the albedo table
+// (optics::rough::albedo_table) and the linear sampler it carries.
+@group(#{MATERIAL_BIND_GROUP}) @binding(10) var rough_environment: texture_cube<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(11) var albedo_table: texture_2d<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(12) var linear_sampler: sampler;
 
 
 // The share of the pixel's light a path of RGB weight `w` carries (its strongest channel, as
@@ -89,9 +98,20 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
         return neighbour::shade(other, neighbour_environment, neighbour_sky, environment_sampler, nearest_sampler, meeting.p, dir, meeting.normal, throughput, f);
     }
 #endif
+#ifdef PRISM_ROUGH
+    // The lobe around the ray, read where the search found the ray's own hit (escaped rays
+    // read the sky the probe centre saw that way).
+    let at = select(dir, o + found.t * dir, searched && !found.escaped);
+    return rough_read(lookup::towards(at, dir), f.alpha);
+#else
     return lookup::radiance_found(probe, environment, sky, environment_sampler, o, dir, found, searched, f);
+#endif
+#else
+#ifdef PRISM_ROUGH
+    return rough_read(dir, f.alpha);
 #else
     return by_direction(dir);
+#endif
 #endif
 #else
     return vec3(0.0);
@@ -127,6 +147,15 @@ fn environment_mean() -> vec3<f32> {
     return vec3(0.0);
 #endif
 }
+
+#ifdef PRISM_ROUGH
+// The GGX-prefiltered cubemap in direction `dir` (from its centre), at the level of a lobe of
+// GGX `alpha` (optics::rough).
+fn rough_read(dir: vec3<f32>, alpha: f32) -> vec3<f32> {
+    let level = rough::chain_level(alpha, textureNumLevels(rough_environment));
+    return textureSampleLevel(rough_environment, linear_sampler, optics::lookup_direction(dir), level).rgb;
+}
+#endif
 
 // The probe cubemap's texel in direction `dir` (optics::lookup's CubeLookup::Centre).
 fn by_direction(dir: vec3<f32>) -> vec3<f32> {
@@ -164,6 +193,9 @@ struct InnerExit {
     ok: bool,
     inner_d: vec3<f32>,
     inner_weight: vec3<f32>,
+    // How far the transmitted ray turns per radian a facet tilts (optics::rough::spread; set
+    // by the rough variant).
+    spread: f32,
 }
 
 // The object's transforms, read once per pixel.
@@ -184,7 +216,7 @@ fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, space:
     let o_local = (space.local_from_world * vec4(o, 1.0)).xyz;
     let d_local = normalize((space.local_from_world * vec4(d, 0.0)).xyz);
     let e = exit_local(o_local, d_local);
-    var x = InnerExit(o, d, weight_in, 1.0, e.ok, d, weight_in);
+    var x = InnerExit(o, d, weight_in, 1.0, e.ok, d, weight_in, 0.0);
     if e.ok {
         x.ray_o = (space.world_from_local * vec4(o_local + e.t * d_local, 1.0)).xyz;
 #ifdef PRISM_ABSORPTION
@@ -198,6 +230,9 @@ fn inner_exit(o: vec3<f32>, d: vec3<f32>, weight_in: vec3<f32>, ior: f32, space:
         if dot(x.ray_d, x.ray_d) > 0.0 {
             f = optics::fresnel(dot(d, outward), ior, 1.0);
             x.share = 1.0 - f;
+#ifdef PRISM_ROUGH
+            x.spread = rough::spread(ior, dot(d, outward), dot(x.ray_d, outward));
+#endif
         }
         x.inner_weight = x.weight * f;
     }
@@ -232,10 +267,17 @@ fn later_exit_radiance(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: lo
 // inside it from world point `origin` along unit `dir`, carrying `throughput` of the pixel's
 // light; `bounces` exits are followed. The first exit is written apart from the later ones:
 // its ray takes its footprint from its own derivatives (every pixel of a quad gets there: no
-// branch yet), later ones reuse it; and later exits of a sphere never search.
-fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, entered: bool, space: ObjectSpace) -> vec3<f32> {
+// branch yet), later ones reuse it; and later exits of a sphere never search. `alpha_in` is
+// the lobe the ray brought in through a rough surface (0 when smooth).
+fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, throughput: f32, entered: bool, space: ObjectSpace, alpha_in: f32) -> vec3<f32> {
     var x = inner_exit(origin, dir, vec3(1.0), ior, space);
-    let f_ray = lookup::footprint(x.ray_d);
+    var f_ray = lookup::footprint(x.ray_d);
+#ifdef PRISM_ROUGH
+    // The lobe of the way in and of the first exit (optics::rough::combined_alpha); later
+    // exits read the same width.
+    let alpha = material.roughness * material.roughness;
+    f_ray.alpha = rough::combined_alpha(alpha_in, rough::transmitted_alpha(alpha, x.spread));
+#endif
     var out = vec3(0.0);
     if x.share > 0.0 {
         out += x.weight * x.share * radiance(x.ray_o, x.ray_d, throughput * carried(x.weight) * x.share, f_ray);
@@ -297,14 +339,23 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     let position = in.world_position.xyz;
     // The mirror direction and how it turns across the pixel, taken before any branch.
     let mirrored = reflect(incident, n);
-    let f_mirrored = lookup::footprint(mirrored);
+    var f_mirrored = lookup::footprint(mirrored);
+    // A rough surface (optics::rough): GGX α, and the reflected lobe read along its dominant
+    // direction.
+    var alpha = 0.0;
+    var read_mirrored = mirrored;
+#ifdef PRISM_ROUGH
+    alpha = material.roughness * material.roughness;
+    read_mirrored = rough::dominant_direction(n, mirrored, alpha);
+    f_mirrored.alpha = alpha;
+#endif
 
     // The one ray read at this point besides the inner paths, and its RGB weight: the mirror
     // reflection with the eye outside; with the eye inside and one wavelength sample, the light
     // leaving here (whose reflection goes inside, so no pixel needs both: one lookup in the
     // code instead of two, which software rasterisers would both run).
     var surface_weight = vec3(0.0);
-    var surface_dir = mirrored;
+    var surface_dir = read_mirrored;
     var surface_f = f_mirrored;
     var refracted = vec3(0.0);
 #ifdef PRISM_HAS_EXIT
@@ -323,10 +374,14 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
         var bounces = max(#{PRISM_BOUNCES}u, 1u) - 1u;
         var into = 0.0;
         var light = vec3(0.0);
+        var alpha_in = 0.0;
         // The ray leaving here if the eye is inside, and its footprint, taken before the
         // branch (`inside` comes from the interpolated normal and can differ within a quad).
         let t_out = refract(incident, n, ior);
-        let f_out = lookup::footprint(t_out);
+        var f_out = lookup::footprint(t_out);
+#ifdef PRISM_ROUGH
+        f_out.alpha = rough::transmitted_alpha(alpha, rough::spread(ior, cos_i, max(-dot(t_out, n), 0.0)));
+#endif
         if inside {
             let outward = -n;
             let leaves = dot(t_out, t_out) > 0.0;
@@ -358,15 +413,21 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
             start = t;
             bounces = #{PRISM_BOUNCES}u;
             into = 1.0 - f;
+#ifdef PRISM_ROUGH
+            alpha_in = rough::transmitted_alpha(alpha, rough::spread(1.0 / ior, cos_i, max(-dot(t, n), 0.0)));
+#endif
         }
-        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, !inside, space));
+        refracted += weight * (light + into * inner_radiance(position, start, ior, bounces, into, !inside, space, alpha_in));
 #else
         let n_i = select(1.0, ior, inside);
         let n_t = select(ior, 1.0, inside);
         // WGSL refract returns the zero vector on total internal reflection.
         let t = refract(incident, n, n_i / n_t);
         // Before the branch that total internal reflection takes.
-        let f_t = lookup::footprint(t);
+        var f_t = lookup::footprint(t);
+#ifdef PRISM_ROUGH
+        f_t.alpha = rough::transmitted_alpha(alpha, rough::spread(n_i / n_t, cos_i, max(-dot(t, n), 0.0)));
+#endif
         if dot(t, t) == 0.0 {
             surface_weight += weight;
             continue;
@@ -387,6 +448,11 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
 
     let surface_light = radiance(position, surface_dir, carried(surface_weight), surface_f);
     var color = material.tint.rgb * (surface_weight * surface_light + refracted);
+#ifdef PRISM_ROUGH
+    // Single scattering keeps this share of what the rough surface reflects and transmits
+    // (the split sum's DFG term with Fresnel 1, optics::rough::albedo).
+    color *= rough::albedo(albedo_table, linear_sampler, material.roughness, cos_i);
+#endif
 #ifdef PRISM_ABSORPTION
     if inside {
         color *= exp(-material.absorption.xyz * eye_distance);

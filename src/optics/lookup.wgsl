@@ -317,6 +317,9 @@ fn radiance_found(probe: Probe, cube: texture_cube<f32>, sky: texture_cube<f32>,
 struct Footprint {
     dx: vec3<f32>,
     dy: vec3<f32>,
+    // The GGX α of the lobe the ray stands for on a rough material (optics::rough; 0: one
+    // sharp ray). Read only by the rough variant, which reads a prefiltered cubemap.
+    alpha: f32,
 }
 
 // The footprint of direction `d`. Derivatives are only defined where every pixel of a 2×2
@@ -325,7 +328,7 @@ fn footprint(d: vec3<f32>) -> Footprint {
     let dx = dpdx(d);
     let dy = dpdy(d);
     let minor = min(length(dx), length(dy));
-    return Footprint(dx * minor / max(length(dx), 1e-20), dy * minor / max(length(dy), 1e-20));
+    return Footprint(dx * minor / max(length(dx), 1e-20), dy * minor / max(length(dy), 1e-20), 0.0);
 }
 
 // What a probe's captures show behind everything, in world direction `dir`, filtered over the

@@ -2,7 +2,7 @@
 //! each `.wgsl` shader library sits beside the Rust that mirrors it on the CPU (`optics.wgsl`
 //! and this module: reflection, refraction, Fresnel, dispersion, absorption; `lookup`: the
 //! cubemap distance search; `exit`: where light leaves the object; `neighbour`: tracing through
-//! the next probe's object). `plugin` loads the libraries; `material/refractive.wgsl` puts
+//! the next probe's object; `rough`: the GGX lobe of a rough surface). `plugin` loads the libraries; `material/refractive.wgsl` puts
 //! them together. The render tests use the CPU twins to predict what a pixel must show, so
 //! each pair must stay in step. Cubemap conventions (face order, lookup direction) live in
 //! [`cubemap`](crate::cubemap). All directions are unit
@@ -19,11 +19,17 @@
 //!   `n_F − n_C` (486.13 nm, 656.27 nm) matches the Abbe number `V_d = (n_d − 1)/(n_F − n_C)`;
 //! - absorption: the Beer–Lambert law in the `KHR_materials_volume` parameterisation
 //!   (attenuation colour reached after the attenuation distance).
+//! - rough surfaces: the GGX microfacet model (Walter, Marschner, Li & Torrance, "Microfacet
+//!   Models for Refraction through Rough Surfaces", EGSR 2007) with height-correlated Smith
+//!   masking (Heitz, "Understanding the Masking-Shadowing Function in Microfacet-Based BRDFs",
+//!   JCGT 2014), read from a prefiltered cubemap by the split sum (Karis, "Real Shading in
+//!   Unreal Engine 4", SIGGRAPH 2013).
 
 pub mod exit;
 pub mod exit_map;
 pub mod lookup;
 pub mod neighbour;
+pub mod rough;
 
 use bevy::app::App;
 use bevy::math::{Vec3, Vec4};
@@ -33,12 +39,13 @@ pub use exit::ExitSurface;
 pub use lookup::CubeLookup;
 
 /// Loads the shader libraries of this module (`bevy_prism::optics`, `::lookup`, `::exit`,
-/// `::neighbour`), which the material's fragment shader imports.
+/// `::neighbour`, `::rough`), which the material's fragment shader imports.
 pub(crate) fn plugin(app: &mut App) {
     load_shader_library!(app, "optics.wgsl");
     load_shader_library!(app, "lookup.wgsl");
     load_shader_library!(app, "exit.wgsl");
     load_shader_library!(app, "neighbour.wgsl");
+    load_shader_library!(app, "rough.wgsl");
 }
 
 /// Fraunhofer d line (helium), the wavelength `n_d` is quoted at, in nanometres.
@@ -262,6 +269,11 @@ pub struct SurfaceOptics {
     /// [`RefractiveMaterial::optics`](crate::RefractiveMaterial::optics), which knows no
     /// environment.
     pub environment_mean: Vec3,
+    /// Perceptual roughness in `[0, 1]` (GGX `α = roughness²`, [`rough`]): rays are read along
+    /// the lobe's dominant direction and the surface keeps [`rough::albedo`] of the light.
+    /// The environment `env` of [`shade_through`](Self::shade_through) is taken as already
+    /// filtered with the lobe (the shader reads a prefiltered cubemap).
+    pub roughness: f32,
 }
 
 impl SurfaceOptics {
@@ -364,8 +376,16 @@ impl SurfaceOptics {
                 refracted += *weight * (1.0 - f) * light;
             }
         }
-        let reflected = env(position, reflect(incident, n), reflect_weight.max_element());
+        let alpha = rough::alpha(self.roughness);
+        let mirrored = reflect(incident, n);
+        let reflect_dir = if alpha > 0.0 { rough::dominant_direction(n, mirrored, alpha) } else { mirrored };
+        let reflected = env(position, reflect_dir, reflect_weight.max_element());
         let mut color = self.tint * (reflect_weight * reflected + refracted);
+        if alpha > 0.0 {
+            // Single scattering keeps this share of what the rough interface the eye sees
+            // reflects and transmits alike (the split sum's DFG term with Fresnel 1).
+            color *= rough::albedo(rough::table(), self.roughness, cos_i);
+        }
         if inside {
             // All light reaching the eye crossed the medium from this point.
             color *= (-self.absorption * eye_distance).exp();
@@ -515,6 +535,7 @@ mod tests {
             thickness: 1.0,
             internal_bounces: 0,
             environment_mean: Vec3::ZERO,
+            roughness: 0.0,
         };
         let env = |d: Vec3| if d.z < 0.0 { Vec3::new(1.0, 0.0, 0.0) } else { Vec3::new(0.0, 0.0, 1.0) };
         let i = Vec3::new(0.3, 0.0, -1.0).normalize();

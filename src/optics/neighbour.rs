@@ -45,12 +45,13 @@ pub struct Neighbour<'a> {
 impl Neighbour<'_> {
     /// The neighbour's optics as rays from elsewhere shade it: one sample at index of
     /// refraction `ior` (its `n_d`), exact Fresnel, no internal reflection after the first
-    /// exit; tint, reflectance, absorption and base colour as its own.
+    /// exit, smooth; tint, reflectance, absorption and base colour as its own.
     pub fn optics_of(optics: &SurfaceOptics, ior: f32) -> SurfaceOptics {
         SurfaceOptics {
             samples: vec![(Vec3::ONE, ior)],
             fresnel: FresnelModel::Exact,
             internal_bounces: 0,
+            roughness: 0.0,
             ..optics.clone()
         }
     }
@@ -145,6 +146,7 @@ mod tests {
             thickness: 1.0,
             internal_bounces: 4,
             environment_mean: Vec3::ZERO,
+            roughness: 0.0,
         }
     }
 

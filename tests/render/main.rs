@@ -20,6 +20,7 @@ mod neighbour;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;
+mod rough;
 mod showcase;
 mod skybox;
 #[cfg(feature = "eval")]

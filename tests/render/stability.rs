@@ -238,6 +238,9 @@ fn bad_material_values_are_clamped() {
         (RefractiveMaterial { abbe: 0.0, ..default() }, "abbe 0"),
         (RefractiveMaterial { tint: Color::linear_rgb(f32::NAN, 0.0, 0.0), ..default() }, "tint"),
         (RefractiveMaterial { reflectance: 2.0, ..default() }, "reflectance 2"),
+        (RefractiveMaterial { roughness: f32::NAN, ..default() }, "roughness NaN"),
+        (RefractiveMaterial { roughness: -0.5, ..default() }, "roughness -0.5"),
+        (RefractiveMaterial { roughness: 3.0, ..RefractiveMaterial::mirror() }, "roughness 3"),
         (
             RefractiveMaterial {
                 exit: bevy_prism::optics::ExitSurface::Sphere { centre: Vec3::ZERO, radius: f32::NAN },

@@ -4,7 +4,8 @@
 // Each tool uses a part of this module.
 #![allow(dead_code)]
 
-pub mod checker;
+// The checker texture is the showcase scene's module (one copy of the file in each tool).
+pub use showcase::checker;
 pub mod cli;
 #[cfg(feature = "eval")]
 pub mod method_args;

@@ -1,0 +1,174 @@
+//! Rough materials: a GGX lobe read from the probe's prefiltered cubemap, weighted by the
+//! lobe's single-scattering albedo (`optics::rough`).
+//!
+//! What the tests check: in a uniform environment (a white furnace) a rough mirror and a rough
+//! glass sphere show the environment times the albedo the CPU twin integrates; a rough
+//! mirror's reflection of a black/white edge is blurred by the width the GGX lobe predicts
+//! while a smooth one's stays sharp; only probes that rough materials read are filtered, and
+//! only when their cubemap changes.
+
+use bevy::prelude::*;
+use bevy_prism::LightStats;
+use bevy_prism::optics::{self, rough};
+use bevy_prism::prelude::*;
+
+use crate::common::*;
+
+const EYE: Vec3 = Vec3::new(0.0, 0.0, 4.0);
+
+/// A sphere of `material` (radius 1, its own probe) at the origin, seen from [`EYE`], in an
+/// environment that is `grey` in every direction (the clear colour).
+fn furnace(material: RefractiveMaterial, grey: f32) -> (bevy_prism::headless::HeadlessRenderer, Transform) {
+    let mut r = renderer();
+    r.world_mut().insert_resource(ClearColor(Color::linear_rgb(grey, grey, grey)));
+    spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 64);
+    let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
+    settle_shaders(&mut r, 20);
+    r.step(6);
+    assert!(r.exit_requested().is_none(), "render error");
+    (r, camera)
+}
+
+/// A white furnace: what a rough surface keeps of a uniform environment is the GGX lobe's
+/// directional albedo (energy single scattering loses at high roughness is predicted, not
+/// hidden), through one interface for the mirror and through the whole sphere for glass.
+#[test]
+fn rough_mirror_and_glass_in_a_furnace_keep_the_predicted_albedo() {
+    let grey = 0.5;
+    for material in [
+        RefractiveMaterial { roughness: 0.7, ..RefractiveMaterial::mirror() },
+        RefractiveMaterial { roughness: 0.5, abbe: f32::INFINITY, ..RefractiveMaterial::glass() },
+    ] {
+        let optics = material.optics();
+        let (mut r, camera) = furnace(centre_lookup(material.clone()), grey);
+        let view = r.read_main_view().unwrap();
+        dump(&format!("furnace_{}", material.roughness), &view);
+        assert_eq!(bad_texels(&view).0, 0);
+        let predict = predict_sphere_in(|_, _| Vec3::splat(grey), &optics, &camera, Vec3::ZERO, 1.0);
+        assert_matches(&view, &predict, 0.02, 2.0);
+        // The prediction is the integral: the sphere's centre keeps E(1, α) of the light, less
+        // than all of it (a shader that ignored the loss would show `grey`).
+        let centre = rgb(view.get(VIEW / 2, VIEW / 2)).x;
+        let kept = rough::albedo_integral(1.0, rough::alpha(material.roughness), 128);
+        assert!(kept < 0.95, "{kept}");
+        assert!((centre - grey * kept).abs() < 0.02, "centre {centre}, predicted {}", grey * kept);
+    }
+}
+
+/// A mirror sphere facing a wall whose right half is white (the sky black): the reflection of
+/// the wall's edge runs down the sphere's middle. Smooth, it is a step one pixel wide; at
+/// roughness 0.35 the GGX lobe spreads it, and the pixels across it follow the share of the
+/// lobe that sees white (`rough::lobe_share`, the lobe Bevy's filter integrates) times the
+/// albedo.
+#[test]
+fn rough_mirror_blurs_an_edge_by_the_predicted_width() {
+    let wall = 6.0;
+    let row = VIEW / 2;
+    let mut widths = Vec::new();
+    for roughness in [0.0, 0.35] {
+        let mut r = renderer();
+        r.world_mut().insert_resource(ClearColor(Color::BLACK));
+        let m = mesh(&mut r, Rectangle::new(40.0, 80.0));
+        let white = unlit(&mut r, Vec3::ONE);
+        // Facing the sphere (−z); its left edge at x = 0.
+        r.world_mut().spawn((
+            m,
+            white,
+            Transform::from_xyz(20.0, 0.0, wall).with_rotation(Quat::from_rotation_y(std::f32::consts::PI)),
+        ));
+        let material = RefractiveMaterial { roughness, ..RefractiveMaterial::mirror() };
+        let optics = material.optics();
+        spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 128);
+        let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
+        settle_shaders(&mut r, 20);
+        r.step(6);
+        let view = r.read_main_view().unwrap();
+        dump(&format!("rough_edge_{roughness}"), &view);
+        let alpha = rough::alpha(roughness);
+        // The predicted and rendered profile across the edge, on the sphere's middle third.
+        let mut error = 0.0;
+        let mut n = 0;
+        let (mut predicted_width, mut rendered_width) = (0, 0);
+        for x in 0..VIEW {
+            let dir = pixel_ray(&camera, x, row, VIEW);
+            let Some(t) = hit_sphere(EYE, dir, Vec3::ZERO, 1.0) else { continue };
+            let p = EYE + t * dir;
+            if p.x.abs() > 0.35 {
+                continue;
+            }
+            let normal = p.normalize();
+            let mirrored = optics::reflect(dir, normal);
+            let read =
+                if alpha > 0.0 { rough::dominant_direction(normal, mirrored, alpha) } else { mirrored };
+            let hit = p + read * ((wall - p.z) / read.z);
+            let share = if alpha > 0.0 {
+                rough::lobe_share(hit.normalize(), alpha, Vec3::X, 96)
+            } else {
+                f32::from(hit.x > 0.0)
+            };
+            let kept = if alpha > 0.0 {
+                rough::albedo(rough::table(), roughness, (-dir.dot(normal)).clamp(0.0, 1.0))
+            } else {
+                1.0
+            };
+            let predicted = optics.tint.x * kept * share;
+            let got = rgb(view.get(x, row)).x;
+            error += (got - predicted).abs();
+            n += 1;
+            predicted_width += usize::from(predicted > 0.15 * kept && predicted < 0.85 * kept);
+            rendered_width += usize::from(got > 0.15 * kept && got < 0.85 * kept);
+        }
+        assert!(n > 15, "{n} pixels across the edge");
+        let error = error / n as f32;
+        assert!(error < 0.06, "roughness {roughness}: mean error {error} across the edge");
+        widths.push((predicted_width, rendered_width));
+    }
+    let ((_, sharp), (predicted, rendered)) = (widths[0], widths[1]);
+    assert!(sharp <= 2, "the smooth mirror's edge is {sharp} px wide");
+    assert!(predicted >= 4, "the predicted blur is only {predicted} px");
+    let ratio = rendered as f32 / predicted as f32;
+    assert!((0.6..=1.6).contains(&ratio), "blur {rendered} px, predicted {predicted} px");
+}
+
+/// Only a probe that a rough material reads is filtered (and lights nothing); the material
+/// then reads the filtered chain, not the cubemap itself; a paused probe is not filtered again.
+#[test]
+fn only_probes_that_rough_materials_read_are_filtered() {
+    for roughness in [0.0, 0.4] {
+        let mut r = renderer();
+        let backdrop = Backdrop::quadrants(6.0, 20.0);
+        backdrop.spawn(&mut r);
+        let probe = spawn_refractive_sphere(
+            &mut r,
+            Vec3::ZERO,
+            1.0,
+            RefractiveMaterial { roughness, ..RefractiveMaterial::mirror() },
+            64,
+        );
+        spawn_camera(&mut r, EYE, Vec3::ZERO);
+        settle_shaders(&mut r, 20);
+        r.step(6);
+        let stats = r.world().resource::<LightStats>().clone();
+        let handle = r.world().get::<MeshMaterial3d<RefractiveMaterial>>(probe).unwrap().0.clone();
+        let binding =
+            r.world().resource::<Assets<RefractiveMaterial>>().get(&handle).unwrap().binding.clone();
+        if roughness == 0.0 {
+            assert_eq!((stats.rough_only, stats.filtered), (0, 0), "a smooth material costs no filtering");
+            assert!(binding.rough_environment.is_none());
+            continue;
+        }
+        assert_eq!((stats.lights, stats.rough_only), (0, 1));
+        assert!(stats.filtered > 0, "{stats:?}");
+        let chain = binding.rough_environment.expect("a rough material binds a chain");
+        assert_ne!(
+            Some(chain.id()),
+            binding.environment.map(|e| e.id()),
+            "still reading the unfiltered cubemap"
+        );
+        set_probe_updates(&mut r, ProbeUpdate::Paused);
+        r.step(2);
+        let before = r.world().resource::<LightStats>().filtered;
+        r.step(4);
+        assert_eq!(r.world().resource::<LightStats>().filtered, before, "a paused probe was filtered again");
+    }
+}
