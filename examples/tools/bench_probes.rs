@@ -7,7 +7,7 @@
 //!
 //!
 //! `--rough-pairs N` instead measures what roughness costs: a mirror and a glass sphere near
-//! the camera, timed alternately at roughness 0 and 0.3 (N pairs, one run), with their probes
+//! the camera under a sun with shadows, timed alternately at roughness 0 and 0.3 (N pairs, one run), with their probes
 //! paused (the shading alone) and rendering every face every frame (the shading and one GGX
 //! filter pass per probe per frame).
 //!
@@ -79,6 +79,11 @@ fn rough_pairs(size: u32, frames: u32, pairs: u32, resolution: u32) -> (String, 
     let mut r = HeadlessRenderer::new(size, size);
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     scene::spawn(r.world_mut(), resolution, false);
+    // A sun with shadows, as a game's first scene has: the rough variant's highlights read it.
+    r.world_mut().spawn((
+        DirectionalLight { illuminance: 10_000.0, shadow_maps_enabled: true, ..default() },
+        Transform::IDENTITY.looking_to(Vec3::new(0.4, -1.0, -0.6), Vec3::Y),
+    ));
     let mut materials = Vec::new();
     for (x, material) in [(-0.45, RefractiveMaterial::mirror()), (0.45, RefractiveMaterial::glass())] {
         let world = r.world_mut();

@@ -38,7 +38,9 @@
 //!   the probe's cubemap prefiltered with the GGX lobe at the point its search found, the
 //!   reflection along the lobe's dominant direction and refracted rays with the narrower lobe
 //!   a rough interface gives them, and the surface keeps the lobe's single-scattering albedo
-//!   (Walter et al. 2007; Karis 2013's split sum; see [`optics::rough`]).
+//!   (Walter et al. 2007; Karis 2013's split sum; see [`optics::rough`]). Bevy's lights add
+//!   their GGX highlights to the reflected lobe, through Bevy's clusters and shadow maps
+//!   (`bevy_pbr::lighting`); a smooth surface shows none, as in a path tracer.
 //! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·through), base_color, base_color_mix)`
 //!   (times the albedo `E(μ, α)` when rough).
 //!

@@ -108,6 +108,9 @@ pub(crate) struct RefractiveMaterialUniform {
     pub neighbour_slot: u32,
     /// Perceptual roughness (read only by the rough variant, [`RefractiveMaterialKey::rough`]).
     pub roughness: f32,
+    /// Index of refraction `n_d` (the rough variant's highlights: their Fresnel at normal
+    /// incidence).
+    pub ior: f32,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -139,6 +142,7 @@ impl RefractiveMaterial {
             },
             neighbour_slot: self.binding.neighbour.map_or(0, |(slot, _)| slot),
             roughness: o.roughness,
+            ior: self.sanitized().0.ior,
             samples,
         }
     }

@@ -11,6 +11,17 @@
 #import bevy_prism::exit
 #import bevy_prism::neighbour
 #import bevy_prism::rough
+#ifdef PRISM_ROUGH
+#import bevy_pbr::{
+    clustered_forward as clustering,
+    lighting,
+    mesh_bindings::mesh,
+    mesh_types::MESH_FLAGS_SHADOW_RECEIVER_BIT,
+    mesh_view_bindings as view_bindings,
+    mesh_view_types,
+    shadows,
+}
+#endif
 
 // The material's discrete settings are shader definitions (`RefractiveMaterialKey`), so no
 // branch or loop bound depends on the uniform buffer: PRISM_SAMPLES, PRISM_FRESNEL,
@@ -36,8 +47,9 @@ struct RefractiveMaterial {
     exit_b: vec4<f32>,
     // Row of the probe table of the neighbour traced through.
     neighbour_slot: u32,
-    // Perceptual roughness (read by the rough variant only).
+    // Perceptual roughness and index of refraction n_d (read by the rough variant only).
     roughness: f32,
+    ior: f32,
     // Per wavelength sample: xyz = RGB weight, w = index of refraction.
     samples: array<vec4<f32>, #{PRISM_MAX_SAMPLES}>,
 }
@@ -154,6 +166,61 @@ fn environment_mean() -> vec3<f32> {
 fn rough_read(dir: vec3<f32>, alpha: f32) -> vec3<f32> {
     let level = rough::chain_level(alpha, textureNumLevels(rough_environment));
     return textureSampleLevel(rough_environment, linear_sampler, optics::lookup_direction(dir), level).rgb;
+}
+#endif
+
+#ifdef PRISM_ROUGH
+// Bevy's lights on the rough reflection lobe at world point `p` (unit normal `n`, unit `v`
+// towards the eye, fragment position `frag`): the GGX specular of every directional, point
+// and spot light, through the clusters and shadow maps exactly as StandardMaterial reads them
+// (bevy_pbr::lighting and ::shadows; metallic `metallic`, dielectric reflectance `f0`),
+// times the view's exposure. Only rough materials get it: a perfect mirror shows no highlight
+// of a delta light, as in a path tracer.
+fn direct_specular(p: vec3<f32>, n: vec3<f32>, v: vec3<f32>, frag: vec4<f32>, instance: u32, metallic: f32, f0: f32) -> vec3<f32> {
+    let n_dot_v = max(dot(n, v), 0.0001);
+    var input: lighting::LightingInput;
+    input.layers[0].N = n;
+    input.layers[0].R = reflect(-v, n);
+    input.layers[0].NdotV = n_dot_v;
+    input.layers[0].perceptual_roughness = material.roughness;
+    input.layers[0].roughness = lighting::perceptualRoughnessToRoughness(material.roughness);
+    input.P = p;
+    input.V = v;
+    input.diffuse_color = vec3(0.0);
+    input.metallic = metallic;
+    input.F0_dielectric = vec3(f0);
+    input.F0_metallic = vec3(1.0);
+    input.F_ab = lighting::F_AB(material.roughness, n_dot_v);
+    let receiver = (mesh[instance].flags & MESH_FLAGS_SHADOW_RECEIVER_BIT) != 0u;
+    let world = vec4(p, 1.0);
+    let view_z = dot(vec4(view.view_from_world[0].z, view.view_from_world[1].z, view.view_from_world[2].z, view.view_from_world[3].z), world);
+    let cluster = clustering::view_fragment_cluster_index(frag.xy, view_z, view.clip_from_view[3].w == 1.0);
+    let ranges = clustering::unpack_clusterable_object_index_ranges(cluster);
+    var light = vec3(0.0);
+    for (var i = ranges.first_point_light_index_offset; i < ranges.first_spot_light_index_offset; i++) {
+        let id = clustering::get_clusterable_object_id(i);
+        var shadow = 1.0;
+        if receiver && (view_bindings::clustered_lights.data[id].flags & mesh_view_types::POINT_LIGHT_FLAGS_SHADOWS_ENABLED_BIT) != 0u {
+            shadow = shadows::fetch_point_shadow(id, world, n, frag.xy);
+        }
+        light += lighting::point_light(id, &input, false, true) * shadow;
+    }
+    for (var i = ranges.first_spot_light_index_offset; i < ranges.first_reflection_probe_index_offset; i++) {
+        let id = clustering::get_clusterable_object_id(i);
+        var shadow = 1.0;
+        if receiver && (view_bindings::clustered_lights.data[id].flags & mesh_view_types::POINT_LIGHT_FLAGS_SHADOWS_ENABLED_BIT) != 0u {
+            shadow = shadows::fetch_spot_shadow(id, world, n, view_bindings::clustered_lights.data[id].shadow_map_near_z, frag.xy);
+        }
+        light += lighting::spot_light(id, &input, false) * shadow;
+    }
+    for (var i = 0u; i < view_bindings::lights.n_directional_lights; i++) {
+        var shadow = 1.0;
+        if receiver && (view_bindings::lights.directional_lights[i].flags & mesh_view_types::DIRECTIONAL_LIGHT_FLAGS_SHADOWS_ENABLED_BIT) != 0u {
+            shadow = shadows::fetch_directional_shadow(i, world, n, view_z, frag.xy);
+        }
+        light += lighting::directional_light(i, &input, false) * shadow;
+    }
+    return light * view.exposure;
 }
 #endif
 
@@ -452,6 +519,15 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     // Single scattering keeps this share of what the rough surface reflects and transmits
     // (the split sum's DFG term with Fresnel 1, optics::rough::albedo).
     color *= rough::albedo(albedo_table, linear_sampler, material.roughness, cos_i);
+    if !inside {
+#ifdef PRISM_MIRROR
+        let metallic = 1.0;
+#else
+        let metallic = material.reflectance;
+#endif
+        let f0 = pow((material.ior - 1.0) / (material.ior + 1.0), 2.0);
+        color += material.tint.rgb * direct_specular(position, n, -incident, in.position, in.instance_index, metallic, f0);
+    }
 #endif
 #ifdef PRISM_ABSORPTION
     if inside {

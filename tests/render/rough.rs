@@ -172,3 +172,111 @@ fn only_probes_that_rough_materials_read_are_filtered() {
         assert_eq!(r.world().resource::<LightStats>().filtered, before, "a paused probe was filtered again");
     }
 }
+
+/// The point of the unit sphere at the origin whose normal is the half vector of the direction
+/// to the light (`to_light`, or towards `light` when given) and the view from `eye`: where a
+/// narrow GGX lobe's highlight peaks.
+fn glint_point(eye: Vec3, to_light: impl Fn(Vec3) -> Vec3) -> Vec3 {
+    let mut p = eye.normalize();
+    for _ in 0..50 {
+        p = ((eye - p).normalize() + to_light(p)).normalize();
+    }
+    p
+}
+
+/// A mirror sphere of `roughness` in a black world, lit by `light`, optionally behind a black
+/// box above it in the light's way: the main view, the camera, and the sphere's brightest
+/// pixel and its value.
+fn lit_sphere(
+    roughness: f32,
+    light: impl Bundle,
+    blocker: Option<Vec3>,
+) -> (bevy_prism::headless::LinearImage, Transform, (u32, u32), f32) {
+    let mut r = renderer();
+    r.world_mut().insert_resource(ClearColor(Color::BLACK));
+    r.world_mut().spawn(light);
+    if let Some(at) = blocker {
+        let m = mesh(&mut r, Cuboid::from_length(2.0));
+        let black = unlit(&mut r, Vec3::ZERO);
+        r.world_mut().spawn((m, black, Transform::from_translation(at)));
+    }
+    spawn_refractive_sphere(
+        &mut r,
+        Vec3::ZERO,
+        1.0,
+        RefractiveMaterial { roughness, ..RefractiveMaterial::mirror() },
+        32,
+    );
+    let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
+    settle_shaders(&mut r, 20);
+    r.step(4);
+    let view = r.read_main_view().unwrap();
+    dump(&format!("glint_{roughness}_{}", blocker.is_some()), &view);
+    assert_eq!(bad_texels(&view).0, 0);
+    let mut best = ((0, 0), 0.0f32);
+    for y in 0..VIEW {
+        for x in 0..VIEW {
+            let v = optics::luminance(rgb(view.get(x, y)));
+            if hit_sphere(EYE, pixel_ray(&camera, x, y, VIEW), Vec3::ZERO, 1.0).is_some() && v > best.1 {
+                best = ((x, y), v);
+            }
+        }
+    }
+    (view, camera, best.0, best.1)
+}
+
+/// A sun glints on a rough mirror where the half vector of the sun and the eye is the normal,
+/// not on a smooth one (no highlight of a delta light, as in a path tracer), and not where a
+/// box casts its shadow over the glint.
+#[test]
+fn a_sun_glints_on_a_rough_sphere_where_the_half_vector_says() {
+    let to_sun = Vec3::new(-0.5, 1.0, 0.6).normalize();
+    let sun = || {
+        (
+            DirectionalLight { illuminance: 10_000.0, shadow_maps_enabled: true, ..default() },
+            Transform::IDENTITY.looking_to(-to_sun, Vec3::Y),
+        )
+    };
+    let (_, camera, at, peak) = lit_sphere(0.3, sun(), None);
+    let want = project(&camera, FOV, VIEW, VIEW, glint_point(EYE, |_| to_sun));
+    let off = Vec2::new(at.0 as f32 + 0.5, at.1 as f32 + 0.5).distance(want);
+    assert!(peak > 0.5, "the glint peaks at only {peak}");
+    assert!(off < 3.0, "glint at {at:?}, the half vector puts it at {want}");
+    let (_, _, _, smooth) = lit_sphere(0.0, sun(), None);
+    assert!(smooth < 0.02, "a smooth mirror shows {smooth} of a delta light");
+    let (_, _, _, shadowed) = lit_sphere(0.3, sun(), Some(to_sun * 3.2));
+    assert!(shadowed < 0.1 * peak, "the shadowed glint keeps {shadowed} of {peak}");
+}
+
+/// A point light's highlight falls off with the inverse square of its distance from the glint
+/// (Bevy's falloff, its range far beyond: `(1 − (d / range)⁴)²` differs from 1 by less than
+/// 10⁻³ here), moved from 3 to 6 units from the sphere's centre along the same ray.
+#[test]
+fn a_point_lights_highlight_falls_off_with_distance() {
+    let towards = Vec3::new(0.6, 0.8, 0.9).normalize();
+    let peak = |d: f32| {
+        let light = (
+            PointLight {
+                intensity: 4.0e6,
+                range: 100.0,
+                radius: 0.0,
+                shadow_maps_enabled: false,
+                ..default()
+            },
+            Transform::from_translation(towards * d),
+        );
+        let (_, camera, at, peak) = lit_sphere(0.3, light, None);
+        let glint = glint_point(EYE, |p| (towards * d - p).normalize());
+        let want = project(&camera, FOV, VIEW, VIEW, glint);
+        let off = Vec2::new(at.0 as f32 + 0.5, at.1 as f32 + 0.5).distance(want);
+        assert!(off < 3.0, "highlight at {at:?}, the half vector puts it at {want}");
+        (peak, glint.distance(towards * d))
+    };
+    let ((near, d_near), (far, d_far)) = (peak(3.0), peak(6.0));
+    let want = (d_far / d_near).powi(2);
+    let ratio = near / far;
+    assert!(
+        near > 0.5 && (ratio / want - 1.0).abs() < 0.25,
+        "peaks {near} and {far}: ratio {ratio}, predicted {want}"
+    );
+}
