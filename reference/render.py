@@ -11,7 +11,9 @@ Conventions matched to bevy_prism:
 - Emissive objects are area emitters with a black diffuse BSDF (a null BSDF would let rays through);
   like Bevy's back-face-culled meshes they emit from their front side only.
 - Checker planes are the same tiles as in bevy_prism: two meshes, one per colour.
-- Mirror: a perfect conductor. Dielectric: smooth dielectric, exterior IOR exactly 1. With a finite
+- Mirror: a perfect conductor. Dielectric: smooth dielectric, exterior IOR exactly 1. With a
+  `roughness` r > 0 (perceptual, as bevy_prism's): `roughconductor` / `roughdielectric` with the
+  GGX distribution and alpha = r^2 (visible-normal sampling). With a finite
   Abbe number the scene is rendered once per colour channel with that channel's Cauchy IOR
   (bevy_prism's `optics::dispersed_ior` at 612 / 549 / 465 nm) and the channels are recombined.
 - Camera: pinhole, vertical FOV, box pixel filter, path tracer with `max_depth` bounces and no
@@ -113,6 +115,14 @@ def pair(v, path):
     if not (isinstance(v, list) and len(v) == 2):
         raise SceneError(f"{path}: expected two numbers, got {v!r}")
     return [positive(x, path) for x in v]
+
+
+def roughness(material, path):
+    """A material's perceptual roughness in [0, 1] (0 when absent)."""
+    r = number(material.get("roughness", 0.0), path)
+    if not 0.0 <= r <= 1.0:
+        raise SceneError(f"{path}: {r} must be within 0..=1")
+    return r
 
 
 def positive(v, path):
@@ -346,11 +356,14 @@ def build(scene, tmp, channel=None):
             s["bsdf"] = black
             s["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": colour(mv["color"], f"{p}.material.emissive.color")}}
         elif mat == "mirror":
-            strict(mv, f"{p}.material.mirror", [], ["tint"])
+            strict(mv, f"{p}.material.mirror", [], ["tint", "roughness"])
             tint = colour(mv.get("tint", [1, 1, 1]), f"{p}.material.mirror.tint")
+            r = roughness(mv, f"{p}.material.mirror.roughness")
             s["bsdf"] = {"type": "conductor", "material": "none", "specular_reflectance": {"type": "rgb", "value": tint}}
+            if r > 0:
+                s["bsdf"].update({"type": "roughconductor", "distribution": "ggx", "alpha": r * r})
         else:
-            strict(mv, f"{p}.material.dielectric", ["ior"], ["abbe", "tint"])
+            strict(mv, f"{p}.material.dielectric", ["ior"], ["abbe", "tint", "roughness"])
             ior = number(mv["ior"], f"{p}.material.dielectric.ior")
             if ior < 1:
                 raise SceneError(f"{p}.material.dielectric.ior: {ior} must be >= 1 (a denser outside medium is not modelled)")
@@ -366,6 +379,9 @@ def build(scene, tmp, channel=None):
                 "ext_ior": 1.0,
                 "specular_transmittance": {"type": "rgb", "value": tint},
             }
+            r = roughness(mv, f"{p}.material.dielectric.roughness")
+            if r > 0:
+                s["bsdf"].update({"type": "roughdielectric", "distribution": "ggx", "alpha": r * r})
         d[f"object{i}"] = s
     return d
 

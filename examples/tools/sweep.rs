@@ -31,7 +31,7 @@ use clap::Parser;
 use common::cli;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 12] = [
+const SCENES: [&str; 15] = [
     "mirror_glass",
     "seed_scene",
     "glass_suzanne",
@@ -44,6 +44,9 @@ const SCENES: [&str; 12] = [
     "glass_bunny",
     "turned_suzanne",
     "glass_in_mirror",
+    "rough_metal",
+    "frosted_glass",
+    "rough_mixed",
 ];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.
@@ -82,6 +85,7 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     let mut list = vec![
         Method::seed(height),
         Method::standard(),
+        Method::standard_probe(),
         Method {
             name: "prism default (128², 4 bounces, search 8+8 mirrors / 8+4 glass, exit auto, 2 internal, simple captures)"
                 .into(),
@@ -236,7 +240,7 @@ fn run(args: Args) -> Result<(), String> {
             )
             .unwrap();
             if let Some(dir) = &args.images {
-                let stem = method.label().replace([' ', '²', '+'], "_");
+                let stem = method.label().replace([' ', '²', '+', '/'], "_");
                 r.image.save_png(dir.join(format!("{name}.{stem}.png"))).map_err(|e| e.to_string())?;
                 let heat = metrics::flip_heatmap(&reference, &r.image)?;
                 write_rgb8_png(

@@ -14,6 +14,10 @@ pub enum Technique {
     /// specular transmission) lit by a static `EnvironmentMapLight` made from the skybox; no
     /// probes. A colour environment gives no environment light (use an HDRI).
     Standard,
+    /// `StandardMaterial` lit by the same probe as the default's, through
+    /// [`ProbeLight`](crate::ProbeLight) (a 4 m cube, or the cameras where reflection probes
+    /// are not supported: there the camera takes the nearest probe for every object).
+    StandardProbe,
 }
 
 /// Dispersion setting of dielectrics that have an Abbe number.
@@ -111,6 +115,15 @@ impl Method {
         }
     }
 
+    /// Bevy's own materials lit by each object's probe (see [`Technique::StandardProbe`]).
+    pub fn standard_probe() -> Self {
+        Self {
+            technique: Technique::StandardProbe,
+            name: "Bevy StandardMaterial + ProbeLight".into(),
+            ..Self::default()
+        }
+    }
+
     /// A short description of the configuration.
     pub fn label(&self) -> String {
         if !self.name.is_empty() {
@@ -144,8 +157,13 @@ impl Method {
                 *self = match value {
                     "prism" => Self { technique: Technique::Prism, ..self.clone() },
                     "standard" => Self::standard(),
+                    "standard-probe" => Self::standard_probe(),
                     "seed" => Self::seed(self.resolution.unwrap_or(256)),
-                    _ => return Err(format!("--technique {value:?}: expected prism, standard or seed")),
+                    _ => {
+                        return Err(format!(
+                            "--technique {value:?}: expected prism, standard, standard-probe or seed"
+                        ));
+                    }
                 }
             }
             "--resolution" => {

@@ -169,13 +169,16 @@ pub enum MaterialDesc {
         /// Tiles along X and Z.
         tiles: [u32; 2],
     },
-    /// A perfect mirror.
+    /// A mirror: a perfect conductor, rough with a `roughness` above 0.
     Mirror {
         /// Reflectance per channel.
         #[serde(default = "white")]
         tint: [f32; 3],
+        /// Perceptual roughness in `0..=1` (GGX, `α = roughness²`; Mitsuba's `roughconductor`).
+        #[serde(default)]
+        roughness: f32,
     },
-    /// A smooth dielectric in air.
+    /// A dielectric in air, rough with a `roughness` above 0.
     Dielectric {
         /// Index of refraction at 587.6 nm (`>= 1`).
         ior: f32,
@@ -185,6 +188,10 @@ pub enum MaterialDesc {
         /// Transmittance colour (bevy_prism applies it once, Mitsuba at each refraction).
         #[serde(default = "white")]
         tint: [f32; 3],
+        /// Perceptual roughness in `0..=1` (GGX, `α = roughness²`; Mitsuba's
+        /// `roughdielectric`).
+        #[serde(default)]
+        roughness: f32,
     },
 }
 
@@ -389,8 +396,12 @@ impl Object {
                 }
                 Ok(())
             }
-            MaterialDesc::Mirror { tint } => colour(&format!("{p}.material.mirror.tint"), tint),
-            MaterialDesc::Dielectric { ior, abbe, tint } => {
+            MaterialDesc::Mirror { tint, roughness } => {
+                rough(&format!("{p}.material.mirror.roughness"), *roughness)?;
+                colour(&format!("{p}.material.mirror.tint"), tint)
+            }
+            MaterialDesc::Dielectric { ior, abbe, tint, roughness } => {
+                rough(&format!("{p}.material.dielectric.roughness"), *roughness)?;
                 if !(ior.is_finite() && *ior >= 1.0) {
                     return Err(format!(
                         "{p}.material.dielectric.ior: {ior} must be >= 1 (a denser outside medium is not modelled)"
@@ -454,6 +465,11 @@ pub fn checker_tiles(size: [f32; 2], tiles: [u32; 2]) -> [Vec<[Vec3; 4]>; 2] {
     out
 }
 
+/// A roughness in `0..=1`, or the error naming `path`.
+fn rough(path: &str, r: f32) -> Result<(), String> {
+    if (0.0..=1.0).contains(&r) { Ok(()) } else { Err(format!("{path}: {r} must be within 0..=1")) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -475,7 +491,10 @@ mod tests {
         let s = SceneFile::parse(MINIMAL, &assets()).unwrap();
         assert_eq!(s.objects.len(), 1);
         assert_eq!(s.reference, ReferenceSettings { spp: 1024, max_depth: 32 });
-        assert_eq!(s.objects[0].material, MaterialDesc::Dielectric { ior: 1.5, abbe: None, tint: [1.0; 3] });
+        assert_eq!(
+            s.objects[0].material,
+            MaterialDesc::Dielectric { ior: 1.5, abbe: None, tint: [1.0; 3], roughness: 0.0 }
+        );
         assert_eq!(s.objects[0].transform(), Transform::IDENTITY);
     }
 
@@ -518,6 +537,12 @@ mod tests {
             (r#""fov_deg": 45"#, r#""fov_deg": 180"#, "camera.fov_deg: 180"),
             (r#"[0.1, 0.2, 0.3]"#, r#"[0.1, -0.2, 0.3]"#, "environment.color"),
             (r#""ior": 1.5"#, r#""ior": 1.5, "abbe": 0.5"#, "objects[0].material.dielectric.abbe: 0.5"),
+            (r#""ior": 1.5"#, r#""ior": 1.5, "roughness": 2"#, "objects[0].material.dielectric.roughness: 2"),
+            (
+                r#""ior": 1.5"#,
+                r#""ior": 1.5, "roughness": -0.1"#,
+                "objects[0].material.dielectric.roughness: -0.1",
+            ),
             (r#""width": 64"#, r#""width": -3"#, "camera.width"),
         ];
         for (from, to, expected) in cases {

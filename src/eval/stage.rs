@@ -180,18 +180,7 @@ fn spawn_object(world: &mut World, i: usize, object: &Object, method: &Method) -
         (MaterialDesc::Checker { .. }, _) => unreachable!("handled above"),
         (m, Technique::Prism) => {
             let material = world.resource_mut::<Assets<RefractiveMaterial>>().add(refractive(m, method));
-            let desc = object.probe.clone().unwrap_or_default();
-            let resolution =
-                method.resolution.or(desc.resolution).unwrap_or(super::method::DEFAULT_RESOLUTION);
-            world.entity_mut(id).insert((
-                MeshMaterial3d(material),
-                ReflectionProbe {
-                    resolution,
-                    near: method.near.or(desc.near).unwrap_or(ReflectionProbe::default().near),
-                    update: ProbeUpdate::Paused,
-                    ..default()
-                },
-            ));
+            world.entity_mut(id).insert((MeshMaterial3d(material), probe(object, method)));
             Some(id)
         }
         (m, Technique::Standard) => {
@@ -200,6 +189,28 @@ fn spawn_object(world: &mut World, i: usize, object: &Object, method: &Method) -
             world.entity_mut(id).insert(MeshMaterial3d(handle));
             None
         }
+        (m, Technique::StandardProbe) => {
+            // The same probe as the default's, lighting the object's StandardMaterial.
+            let material = standard(m, &object.shape, transform.scale);
+            let handle = world.resource_mut::<Assets<StandardMaterial>>().add(material);
+            world.entity_mut(id).insert((
+                MeshMaterial3d(handle),
+                probe(object, method),
+                crate::ProbeLight { volume: crate::LightVolume::Cube(4.0), ..default() },
+            ));
+            Some(id)
+        }
+    }
+}
+
+/// The object's probe under `method` (paused until the stage runs it).
+fn probe(object: &Object, method: &Method) -> ReflectionProbe {
+    let desc = object.probe.clone().unwrap_or_default();
+    ReflectionProbe {
+        resolution: method.resolution.or(desc.resolution).unwrap_or(super::method::DEFAULT_RESOLUTION),
+        near: method.near.or(desc.near).unwrap_or(ReflectionProbe::default().near),
+        update: ProbeUpdate::Paused,
+        ..default()
     }
 }
 
@@ -224,17 +235,18 @@ fn emissive(c: [f32; 3]) -> StandardMaterial {
 fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
     let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
     match m {
-        MaterialDesc::Mirror { tint } => {
+        MaterialDesc::Mirror { tint, roughness } => {
             let mirror = RefractiveMaterial::mirror();
             RefractiveMaterial {
                 tint: rgb(tint),
+                roughness: *roughness,
                 fresnel: method.fresnel,
                 lookup: method.lookup.unwrap_or(mirror.lookup),
                 trace_neighbour: method.neighbour,
                 ..mirror
             }
         }
-        MaterialDesc::Dielectric { ior, abbe, tint } => {
+        MaterialDesc::Dielectric { ior, abbe, tint, roughness } => {
             let (abbe, dispersion) = match (abbe, method.dispersion) {
                 (Some(v), Dispersion::On(sampling)) => (*v, sampling),
                 _ => (f32::INFINITY, Default::default()),
@@ -245,6 +257,7 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
                 abbe,
                 dispersion,
                 tint: rgb(tint),
+                roughness: *roughness,
                 fresnel: method.fresnel,
                 lookup: method.lookup.unwrap_or(glass.lookup),
                 exit: method.exit,
@@ -261,10 +274,13 @@ fn refractive(m: &MaterialDesc, method: &Method) -> RefractiveMaterial {
 fn standard(m: &MaterialDesc, shape: &Shape, scale: Vec3) -> StandardMaterial {
     let rgb = |c: &[f32; 3]| Color::from(LinearRgba::rgb(c[0], c[1], c[2]));
     match m {
-        MaterialDesc::Mirror { tint } => {
-            StandardMaterial { base_color: rgb(tint), metallic: 1.0, perceptual_roughness: 0.0, ..default() }
-        }
-        MaterialDesc::Dielectric { ior, tint, .. } => {
+        MaterialDesc::Mirror { tint, roughness } => StandardMaterial {
+            base_color: rgb(tint),
+            metallic: 1.0,
+            perceptual_roughness: *roughness,
+            ..default()
+        },
+        MaterialDesc::Dielectric { ior, tint, roughness, .. } => {
             let f0 = ((ior - 1.0) / (ior + 1.0)).powi(2);
             let thickness = match shape {
                 Shape::Sphere { radius } => 2.0 * radius,
@@ -274,7 +290,7 @@ fn standard(m: &MaterialDesc, shape: &Shape, scale: Vec3) -> StandardMaterial {
             StandardMaterial {
                 base_color: rgb(tint),
                 metallic: 0.0,
-                perceptual_roughness: 0.0,
+                perceptual_roughness: *roughness,
                 reflectance: (f0 / 0.16).sqrt().min(1.0),
                 specular_transmission: 1.0,
                 diffuse_transmission: 0.0,
@@ -326,6 +342,37 @@ impl Staged {
         Err(format!("the scene's meshes did not load within {max_frames} frames"))
     }
 
+    /// Steps (at most `max_frames`) until every rough material reads its probe's GGX-filtered
+    /// chain rather than the cubemap's own mips (a new probe's chain arrives some frames after
+    /// its first complete capture), then two more frames to draw with it. The chart scores the
+    /// steady state; nothing is stepped for a scene without rough materials.
+    pub fn wait_for_chains(&mut self, max_frames: u32) {
+        let unbound = |world: &World| {
+            world.resource::<Assets<RefractiveMaterial>>().iter().any(|(_, m)| {
+                m.roughness > 0.0
+                    && m.binding.probe_slot.is_some()
+                    && m.binding.rough_environment.as_ref().map(|h| h.id())
+                        == m.binding.environment.as_ref().map(|h| h.id())
+            })
+        };
+        let rough = self
+            .renderer
+            .world()
+            .resource::<Assets<RefractiveMaterial>>()
+            .iter()
+            .any(|(_, m)| m.roughness > 0.0);
+        if !rough {
+            return;
+        }
+        let mut waited = 0;
+        while waited < max_frames && unbound(self.renderer.world()) {
+            self.renderer.step(1);
+            waited += 1;
+        }
+        // The new binding reaches the render world's bind group a frame later.
+        self.renderer.step(2);
+    }
+
     /// Sets every probe's update mode.
     pub fn set_probes(&mut self, update: ProbeUpdate) {
         for &p in &self.probes.clone() {
@@ -365,6 +412,7 @@ pub fn render(
     if method.bounces == 0 {
         staged.renderer.step(1);
     }
+    staged.wait_for_chains(16);
     let image = staged.renderer.read_main_view().map_err(|e| e.to_string())?;
     let (frame_ms, frame_ms_probes_off, faces_per_frame) = if timed_frames > 0 {
         staged.renderer.step(1);

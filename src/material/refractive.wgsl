@@ -111,8 +111,15 @@ fn radiance_unchecked(origin: vec3<f32>, dir: vec3<f32>, throughput: f32, f: loo
     }
 #endif
 #ifdef PRISM_ROUGH
-    // The lobe around the ray, read where the search found the ray's own hit (escaped rays
-    // read the sky the probe centre saw that way).
+    // The lobe around the ray, read where the search found the ray's own hit. An escaped ray
+    // reads the lobe along its direction where the probe centre saw the background that way
+    // too; where the centre saw an object the ray passed by (parallax), the sky alone.
+    if searched && found.escaped {
+        let seen = textureSampleLevel(environment, nearest_sampler, optics::lookup_direction(dir), 0.0).a;
+        if !lookup::is_background(seen) {
+            return rough_background(probe, dir, f.alpha);
+        }
+    }
     let at = select(dir, o + found.t * dir, searched && !found.escaped);
     return rough_read(lookup::towards(at, dir), f.alpha);
 #else
@@ -222,6 +229,22 @@ fn direct_specular(p: vec3<f32>, n: vec3<f32>, v: vec3<f32>, frag: vec4<f32>, in
     }
     return light * view.exposure;
 }
+#endif
+
+#ifdef PRISM_ROUGH
+#ifdef PRISM_SEARCH
+// The probe's background (lookup::background) for a lobe of GGX `alpha` around world `dir`:
+// the sky's (box-filtered) mip level whose texels are as wide as the lobe (its median angle
+// is about 1.95 α radians: optics::rough::LOBE_MEDIAN_PER_ALPHA).
+fn rough_background(probe: lookup::Probe, dir: vec3<f32>, alpha: f32) -> vec3<f32> {
+    let texels = f32(textureDimensions(sky).x);
+    let widest = f32(textureNumLevels(sky) - 1u);
+    let level = clamp(log2(max(2.0 * rough::LOBE_MEDIAN_PER_ALPHA * alpha * texels / 1.5707964, 1.0)), 0.0, widest);
+    let from_sky = textureSampleLevel(sky, linear_sampler, optics::lookup_direction(probe.sky_from_world * dir), level).rgb
+        * probe.sky.rgb;
+    return select(probe.clear.rgb, from_sky, probe.sky.w > 0.5);
+}
+#endif
 #endif
 
 // The probe cubemap's texel in direction `dir` (optics::lookup's CubeLookup::Centre).

@@ -62,6 +62,11 @@ pub fn combined_alpha(a: f32, b: f32) -> f32 {
     (a * a + b * b).sqrt().min(1.0)
 }
 
+/// The median angle (radians) between the mirror direction and the directions of a GGX
+/// reflected lobe of small `α`, per unit `α` (about 1.95: 4.55° at α = 0.04, 10.1° at 0.09,
+/// by sampling the lobe): how wide a box-filtered mip level must be to stand for the lobe.
+pub const LOBE_MEDIAN_PER_ALPHA: f32 = 1.95;
+
 /// Smith's `Λ` of GGX for a direction at `cos` from the normal.
 fn smith_lambda(cos: f32, alpha: f32) -> f32 {
     let c = cos.clamp(1e-6, 1.0);
@@ -215,6 +220,26 @@ mod tests {
         let m = Vec3::new(1.0, 1.0, 0.0).normalize();
         assert!(dominant_direction(n, m, 0.0).distance(m) < 1e-6);
         assert!(dominant_direction(n, m, 0.5).dot(n) > m.dot(n));
+    }
+
+    #[test]
+    fn the_lobes_median_angle_grows_with_alpha_as_stated() {
+        // The share of the lobe within LOBE_MEDIAN_PER_ALPHA · α of its axis is a half.
+        for alpha in [0.02, 0.05, 0.1] {
+            let cone = (LOBE_MEDIAN_PER_ALPHA * alpha).cos();
+            let (mut inside, mut total) = (0.0, 0.0);
+            for_each_half_vector(alpha, 128, |h| {
+                let l = 2.0 * h.z * h - Vec3::Z;
+                if l.z > 0.0 {
+                    total += l.z;
+                    if l.z > cone {
+                        inside += l.z;
+                    }
+                }
+            });
+            let share = inside / total;
+            assert!((share - 0.5).abs() < 0.06, "α {alpha}: {share} of the lobe within the stated median");
+        }
     }
 
     #[test]

@@ -36,6 +36,9 @@ fn albedo(table: texture_2d<f32>, s: sampler, perceptual: f32, cos_o: f32) -> f3
     return textureSampleLevel(table, s, uv, 0.0).r;
 }
 
+// optics::rough::LOBE_MEDIAN_PER_ALPHA
+const LOBE_MEDIAN_PER_ALPHA: f32 = 1.95;
+
 // The level of a GGX-prefiltered chain of `levels` levels (Bevy's filter: level k holds
 // perceptual roughness k / (levels − 1)) for a lobe of GGX `alpha`.
 fn chain_level(alpha: f32, levels: u32) -> f32 {

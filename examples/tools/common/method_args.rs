@@ -7,7 +7,7 @@ use bevy_prism::eval::method::Method;
 pub struct MethodArgs {
     /// Method: prism, standard (Bevy's StandardMaterial + env light) or seed (the seed
     /// report's: 1 − N·V Fresnel, all faces at full resolution, 256² unless --resolution)
-    #[arg(long, value_parser = ["prism", "standard", "seed"])]
+    #[arg(long, value_parser = ["prism", "standard", "standard-probe", "seed"])]
     pub technique: Option<String>,
     /// Probe face resolution (default: the scene's, else 128)
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
