@@ -53,7 +53,8 @@ pub(super) fn albedo_table_image() -> Image {
     use bevy::image::{ImageAddressMode, ImageSampler, ImageSamplerDescriptor};
     use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
     let n = optics::rough::ALBEDO_TABLE_SIZE as u32;
-    let data: Vec<u8> = optics::rough::table().iter().flat_map(|v| half_bits(*v).to_le_bytes()).collect();
+    let data: Vec<u8> =
+        optics::rough::table().iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect();
     let mut image = Image::new(
         Extent3d { width: n, height: n, depth_or_array_layers: 1 },
         TextureDimension::D2,
@@ -68,20 +69,6 @@ pub(super) fn albedo_table_image() -> Image {
         ..ImageSamplerDescriptor::linear()
     });
     image
-}
-
-/// The half float nearest to `v`, for `v` in `[0, 1]` (the table's range; values below the
-/// smallest normal half become 0).
-fn half_bits(v: f32) -> u16 {
-    let v = v.clamp(0.0, 1.0);
-    if v < 6.2e-5 {
-        return 0;
-    }
-    let bits = v.to_bits();
-    let exponent = ((bits >> 23) & 0xff) as i32 - 127 + 15;
-    let mantissa = bits & 0x7f_ffff;
-    // Round to nearest; a carry out of the mantissa correctly bumps the exponent.
-    (((exponent as u32) << 10) + ((mantissa + 0x1000) >> 13)) as u16
 }
 
 /// Uniform data of a [`RefractiveMaterial`], laid out as the shader's `RefractiveMaterial`.
@@ -111,6 +98,10 @@ pub(crate) struct RefractiveMaterialUniform {
     /// Index of refraction `n_d` (the rough variant's highlights: their Fresnel at normal
     /// incidence).
     pub ior: f32,
+    /// 1 where the rough variant's cubemap has box-filtered mips (the probe's own cubemap
+    /// before its first GGX filter pass, or your own), read at the level as wide as the lobe;
+    /// 0 for the GGX chain.
+    pub rough_box: f32,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -143,6 +134,13 @@ impl RefractiveMaterial {
             neighbour_slot: self.binding.neighbour.map_or(0, |(slot, _)| slot),
             roughness: o.roughness,
             ior: self.sanitized().0.ior,
+            rough_box: if self.binding.rough_environment.is_some()
+                && self.binding.rough_environment == self.binding.environment
+            {
+                1.0
+            } else {
+                0.0
+            },
             samples,
         }
     }
@@ -366,15 +364,6 @@ impl Material for RefractiveMaterial {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn half_floats_of_the_albedo_table() {
-        assert_eq!(half_bits(1.0), 0x3c00);
-        assert_eq!(half_bits(0.5), 0x3800);
-        assert_eq!(half_bits(0.0), 0);
-        // 0.3 is 0x34cd in binary16 (round to nearest).
-        assert_eq!(half_bits(0.3), 0x34cd);
-    }
 
     #[test]
     fn only_a_rough_material_with_a_cubemap_gets_the_rough_variant() {

@@ -47,9 +47,11 @@ struct RefractiveMaterial {
     exit_b: vec4<f32>,
     // Row of the probe table of the neighbour traced through.
     neighbour_slot: u32,
-    // Perceptual roughness and index of refraction n_d (read by the rough variant only).
+    // Perceptual roughness and index of refraction n_d (read by the rough variant only), and 1
+    // where rough_environment has box-filtered mips (not yet the GGX chain, or your own).
     roughness: f32,
     ior: f32,
+    rough_box: f32,
     // Per wavelength sample: xyz = RGB weight, w = index of refraction.
     samples: array<vec4<f32>, #{PRISM_MAX_SAMPLES}>,
 }
@@ -170,8 +172,15 @@ fn environment_mean() -> vec3<f32> {
 #ifdef PRISM_ROUGH
 // The GGX-prefiltered cubemap in direction `dir` (from its centre), at the level of a lobe of
 // GGX `alpha` (optics::rough).
+// A cubemap with box-filtered mips is read at the level as wide as the lobe instead (chosen
+// arithmetically: no branch depends on the uniform).
 fn rough_read(dir: vec3<f32>, alpha: f32) -> vec3<f32> {
-    let level = rough::chain_level(alpha, textureNumLevels(rough_environment));
+    let levels = textureNumLevels(rough_environment);
+    let level = mix(
+        rough::chain_level(alpha, levels),
+        rough::box_level(alpha, f32(textureDimensions(rough_environment).x), levels),
+        material.rough_box,
+    );
     return textureSampleLevel(rough_environment, linear_sampler, optics::lookup_direction(dir), level).rgb;
 }
 #endif
@@ -237,9 +246,7 @@ fn direct_specular(p: vec3<f32>, n: vec3<f32>, v: vec3<f32>, frag: vec4<f32>, in
 // the sky's (box-filtered) mip level whose texels are as wide as the lobe (its median angle
 // is about 1.95 α radians: optics::rough::LOBE_MEDIAN_PER_ALPHA).
 fn rough_background(probe: lookup::Probe, dir: vec3<f32>, alpha: f32) -> vec3<f32> {
-    let texels = f32(textureDimensions(sky).x);
-    let widest = f32(textureNumLevels(sky) - 1u);
-    let level = clamp(log2(max(2.0 * rough::LOBE_MEDIAN_PER_ALPHA * alpha * texels / 1.5707964, 1.0)), 0.0, widest);
+    let level = rough::box_level(alpha, f32(textureDimensions(sky).x), textureNumLevels(sky));
     let from_sky = textureSampleLevel(sky, linear_sampler, optics::lookup_direction(probe.sky_from_world * dir), level).rgb
         * probe.sky.rgb;
     return select(probe.clear.rgb, from_sky, probe.sky.w > 0.5);

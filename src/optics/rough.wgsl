@@ -39,6 +39,14 @@ fn albedo(table: texture_2d<f32>, s: sampler, perceptual: f32, cos_o: f32) -> f3
 // optics::rough::LOBE_MEDIAN_PER_ALPHA
 const LOBE_MEDIAN_PER_ALPHA: f32 = 1.95;
 
+// The level of a cubemap with box-filtered mips (`texels`² faces, `levels` levels) whose
+// texels are as wide as a GGX lobe of `alpha`: twice its median angle
+// (LOBE_MEDIAN_PER_ALPHA · α) per texel.
+fn box_level(alpha: f32, texels: f32, levels: u32) -> f32 {
+    let per_texel = 2.0 * LOBE_MEDIAN_PER_ALPHA * alpha * texels / 1.5707964;
+    return clamp(log2(max(per_texel, 1.0)), 0.0, f32(max(levels, 1u) - 1u));
+}
+
 // The level of a GGX-prefiltered chain of `levels` levels (Bevy's filter: level k holds
 // perceptual roughness k / (levels − 1)) for a lobe of GGX `alpha`.
 fn chain_level(alpha: f32, levels: u32) -> f32 {

@@ -500,3 +500,18 @@ pub fn effect_counts(
     }
     (n, wrong)
 }
+
+/// An `Rgba32Float` image of `w × h` texels, row by row (an equirectangular sky, say).
+pub fn rgba32f(w: u32, h: u32, texels: impl IntoIterator<Item = Vec3>) -> Image {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+    let data: Vec<u8> =
+        texels.into_iter().flat_map(|c| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
+    Image::new(
+        Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba32Float,
+        RenderAssetUsages::default(),
+    )
+}

@@ -444,8 +444,6 @@ fn escaping_rays_show_the_sky_exactly() {
 /// many pixels). The sky's mip chain, read at each ray's footprint, does it.
 #[test]
 fn curved_mirrors_show_the_sky_averaged_over_each_pixel() {
-    use bevy::asset::RenderAssetUsages;
-    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
     use bevy_prism::{equirect_to_cubemap, internal::equirect_uv};
     // Checker cells of 2 × 2 texels of a 512 × 256 equirect (1.4° high).
     let (w, h) = (512u32, 256u32);
@@ -453,20 +451,13 @@ fn curved_mirrors_show_the_sky_averaged_over_each_pixel() {
         let (x, y) = ((u * w as f32 / 2.0).floor() as i64, (v * h as f32 / 2.0).floor() as i64);
         if (x + y).rem_euclid(2) == 0 { 0.1 } else { 0.9 }
     };
-    let texels: Vec<u8> = (0..w * h)
-        .flat_map(|i| {
+    let source = rgba32f(
+        w,
+        h,
+        (0..w * h).map(|i| {
             let (u, v) = (((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
-            let c = cell(u, v);
-            [c, c, c, 1.0]
-        })
-        .flat_map(f32::to_le_bytes)
-        .collect();
-    let source = Image::new(
-        Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-        TextureDimension::D2,
-        texels,
-        TextureFormat::Rgba32Float,
-        RenderAssetUsages::default(),
+            Vec3::splat(cell(u, v))
+        }),
     );
     let (sky, _) = equirect_to_cubemap(&source, 128).unwrap();
     let sky_at = |d: Vec3| {

@@ -55,6 +55,54 @@ fn rough_mirror_and_glass_in_a_furnace_keep_the_predicted_albedo() {
     }
 }
 
+/// The sphere's middle row across an edge that runs down its middle: the mean absolute error
+/// against `predict(pixel ray, hit point, normal)` on the middle third, and the widths (pixels
+/// between 15 % and 85 % of `kept`, the albedo) of the prediction and of the render.
+fn edge_profile(
+    view: &bevy_prism::headless::LinearImage,
+    camera: &Transform,
+    kept: impl Fn(Vec3, Vec3) -> f32,
+    predict: impl Fn(Vec3, Vec3, Vec3) -> f32,
+) -> (f32, usize, usize) {
+    let row = VIEW / 2;
+    let (mut error, mut n, mut predicted_width, mut rendered_width) = (0.0, 0, 0, 0);
+    for x in 0..VIEW {
+        let dir = pixel_ray(camera, x, row, VIEW);
+        let Some(t) = hit_sphere(EYE, dir, Vec3::ZERO, 1.0) else { continue };
+        let p = EYE + t * dir;
+        if p.x.abs() > 0.35 {
+            continue;
+        }
+        let normal = p.normalize();
+        let kept = kept(dir, normal);
+        let predicted = kept * predict(dir, p, normal);
+        let got = rgb(view.get(x, row)).x;
+        error += (got - predicted).abs();
+        n += 1;
+        predicted_width += usize::from(predicted > 0.15 * kept && predicted < 0.85 * kept);
+        rendered_width += usize::from(got > 0.15 * kept && got < 0.85 * kept);
+    }
+    assert!(n > 15, "{n} pixels across the edge");
+    (error / n as f32, predicted_width, rendered_width)
+}
+
+/// The albedo a mirror of `roughness` keeps for the eye ray `dir` at `normal`.
+fn kept(roughness: f32) -> impl Fn(Vec3, Vec3) -> f32 {
+    move |dir, normal| {
+        if roughness > 0.0 {
+            rough::albedo(rough::table(), roughness, (-dir.dot(normal)).clamp(0.0, 1.0))
+        } else {
+            1.0
+        }
+    }
+}
+
+/// The direction a mirror of GGX `alpha` reads for the eye ray `dir` at `normal`.
+fn read_direction(dir: Vec3, normal: Vec3, alpha: f32) -> Vec3 {
+    let mirrored = optics::reflect(dir, normal);
+    if alpha > 0.0 { rough::dominant_direction(normal, mirrored, alpha) } else { mirrored }
+}
+
 /// A mirror sphere facing a wall whose right half is white (the sky black): the reflection of
 /// the wall's edge runs down the sphere's middle. Smooth, it is a step one pixel wide; at
 /// roughness 0.35 the GGX lobe spreads it, and the pixels across it follow the share of the
@@ -63,7 +111,6 @@ fn rough_mirror_and_glass_in_a_furnace_keep_the_predicted_albedo() {
 #[test]
 fn rough_mirror_blurs_an_edge_by_the_predicted_width() {
     let wall = 6.0;
-    let row = VIEW / 2;
     let mut widths = Vec::new();
     for roughness in [0.0, 0.35] {
         let mut r = renderer();
@@ -77,7 +124,6 @@ fn rough_mirror_blurs_an_edge_by_the_predicted_width() {
             Transform::from_xyz(20.0, 0.0, wall).with_rotation(Quat::from_rotation_y(std::f32::consts::PI)),
         ));
         let material = RefractiveMaterial { roughness, ..RefractiveMaterial::mirror() };
-        let optics = material.optics();
         spawn_refractive_sphere(&mut r, Vec3::ZERO, 1.0, material, 128);
         let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
         settle_shaders(&mut r, 20);
@@ -85,49 +131,53 @@ fn rough_mirror_blurs_an_edge_by_the_predicted_width() {
         let view = r.read_main_view().unwrap();
         dump(&format!("rough_edge_{roughness}"), &view);
         let alpha = rough::alpha(roughness);
-        // The predicted and rendered profile across the edge, on the sphere's middle third.
-        let mut error = 0.0;
-        let mut n = 0;
-        let (mut predicted_width, mut rendered_width) = (0, 0);
-        for x in 0..VIEW {
-            let dir = pixel_ray(&camera, x, row, VIEW);
-            let Some(t) = hit_sphere(EYE, dir, Vec3::ZERO, 1.0) else { continue };
-            let p = EYE + t * dir;
-            if p.x.abs() > 0.35 {
-                continue;
-            }
-            let normal = p.normalize();
-            let mirrored = optics::reflect(dir, normal);
-            let read =
-                if alpha > 0.0 { rough::dominant_direction(normal, mirrored, alpha) } else { mirrored };
+        let (error, predicted, rendered) = edge_profile(&view, &camera, kept(roughness), |dir, p, normal| {
+            let read = read_direction(dir, normal, alpha);
             let hit = p + read * ((wall - p.z) / read.z);
-            let share = if alpha > 0.0 {
+            if alpha > 0.0 {
                 rough::lobe_share(hit.normalize(), alpha, Vec3::X, 96)
             } else {
                 f32::from(hit.x > 0.0)
-            };
-            let kept = if alpha > 0.0 {
-                rough::albedo(rough::table(), roughness, (-dir.dot(normal)).clamp(0.0, 1.0))
-            } else {
-                1.0
-            };
-            let predicted = optics.tint.x * kept * share;
-            let got = rgb(view.get(x, row)).x;
-            error += (got - predicted).abs();
-            n += 1;
-            predicted_width += usize::from(predicted > 0.15 * kept && predicted < 0.85 * kept);
-            rendered_width += usize::from(got > 0.15 * kept && got < 0.85 * kept);
-        }
-        assert!(n > 15, "{n} pixels across the edge");
-        let error = error / n as f32;
+            }
+        });
         assert!(error < 0.06, "roughness {roughness}: mean error {error} across the edge");
-        widths.push((predicted_width, rendered_width));
+        widths.push((predicted, rendered));
     }
     let ((_, sharp), (predicted, rendered)) = (widths[0], widths[1]);
     assert!(sharp <= 2, "the smooth mirror's edge is {sharp} px wide");
     assert!(predicted >= 4, "the predicted blur is only {predicted} px");
     let ratio = rendered as f32 / predicted as f32;
     assert!((0.6..=1.6).contains(&ratio), "blur {rendered} px, predicted {predicted} px");
+}
+
+/// A rough mirror with a cubemap of your own (box-filtered mips, no probe and no GGX chain)
+/// reads the mip level as wide as the lobe: its edge is blurred about as wide as the lobe
+/// predicts (coarser: box texels, not the lobe's shape), not left sharp.
+#[test]
+fn a_rough_mirror_blurs_a_cubemap_of_its_own() {
+    // White where the direction has x > 0: u in (0.5, 1) of the equirectangular image.
+    let (w, h) = (256u32, 128u32);
+    let source = rgba32f(w, h, (0..w * h).map(|i| Vec3::splat(if (i % w) >= w / 2 { 1.0 } else { 0.0 })));
+    let (cube, _) = bevy_prism::equirect_to_cubemap(&source, 128).unwrap();
+    let roughness = 0.35;
+    let alpha = rough::alpha(roughness);
+    let mut r = renderer();
+    r.world_mut().insert_resource(ClearColor(Color::BLACK));
+    let cube = r.world_mut().resource_mut::<Assets<Image>>().add(cube);
+    let material = RefractiveMaterial { roughness, environment: Some(cube), ..RefractiveMaterial::mirror() };
+    let (m, mat) = (mesh(&mut r, sphere(1.0)), refractive(&mut r, material));
+    r.world_mut().spawn((m, mat, Transform::IDENTITY));
+    let camera = spawn_camera(&mut r, EYE, Vec3::ZERO);
+    settle_shaders(&mut r, 20);
+    r.step(3);
+    let view = r.read_main_view().unwrap();
+    dump("rough_own_environment", &view);
+    let (error, predicted, rendered) = edge_profile(&view, &camera, kept(roughness), |dir, _, normal| {
+        rough::lobe_share(read_direction(dir, normal, alpha), alpha, Vec3::X, 96)
+    });
+    assert!(error < 0.1, "mean error {error} across the edge");
+    let ratio = rendered as f32 / predicted as f32;
+    assert!((0.5..=2.0).contains(&ratio), "blur {rendered} px, predicted {predicted} px");
 }
 
 /// Only a probe that a rough material reads is filtered (and lights nothing); the material

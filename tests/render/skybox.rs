@@ -5,10 +5,8 @@
 //! predicts (through the GPU filter); the shipped `sky.exr` loads with its 11 negative texels
 //! clamped; a missing or a corrupt file keeps the scene running.
 
-use bevy::asset::RenderAssetUsages;
 use bevy::camera::Exposure;
 use bevy::prelude::*;
-use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy_prism::EquirectSkyboxCubemap;
 use bevy_prism::prelude::*;
 
@@ -35,19 +33,6 @@ fn axis_color(d: Vec3) -> Vec3 {
         5
     };
     COLORS[i]
-}
-
-/// An `Rgba32Float` image of `w × h` texels, row by row.
-fn rgba32f(w: u32, h: u32, texels: impl IntoIterator<Item = Vec3>) -> Image {
-    let data: Vec<u8> =
-        texels.into_iter().flat_map(|c| [c.x, c.y, c.z, 1.0]).flat_map(f32::to_le_bytes).collect();
-    Image::new(
-        Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba32Float,
-        RenderAssetUsages::default(),
-    )
 }
 
 /// An equirectangular image coloured by the nearest world axis, with a few negative texels.
