@@ -44,8 +44,9 @@ pub(super) fn nearest_sampler_image() -> Image {
 }
 
 /// The GGX albedo table of rough materials ([`optics::rough::albedo_table`]) as an
-/// `R16Float` image (filterable everywhere, unlike `R32Float`), whose linear clamp-to-edge sampler also reads the prefiltered cubemap
-/// (trilinear between its levels, whatever sampler the app makes the default).
+/// `R16Float` image (filterable everywhere, unlike `R32Float`), whose linear clamp-to-edge
+/// sampler also reads the prefiltered cubemap (trilinear between its levels, whatever sampler
+/// the app makes the default).
 pub(crate) const ALBEDO_TABLE: Handle<Image> =
     bevy::asset::uuid_handle!("0c6f3a94-7d21-4b8e-9a5f-3e18d2c7b640");
 
