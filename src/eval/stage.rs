@@ -348,20 +348,12 @@ impl Staged {
     /// steady state; nothing is stepped for a scene without rough materials.
     pub fn wait_for_chains(&mut self, max_frames: u32) {
         let unbound = |world: &World| {
-            world.resource::<Assets<RefractiveMaterial>>().iter().any(|(_, m)| {
-                m.roughness > 0.0
-                    && m.binding.probe_slot.is_some()
-                    && m.binding.rough_environment.as_ref().map(|h| h.id())
-                        == m.binding.environment.as_ref().map(|h| h.id())
-            })
+            world
+                .resource::<Assets<RefractiveMaterial>>()
+                .iter()
+                .any(|(_, m)| m.is_rough() && m.binding.probe_slot.is_some() && m.binding.reads_box_mips())
         };
-        let rough = self
-            .renderer
-            .world()
-            .resource::<Assets<RefractiveMaterial>>()
-            .iter()
-            .any(|(_, m)| m.roughness > 0.0);
-        if !rough {
+        if !self.renderer.world().resource::<Assets<RefractiveMaterial>>().iter().any(|(_, m)| m.is_rough()) {
             return;
         }
         let mut waited = 0;

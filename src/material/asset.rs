@@ -129,7 +129,8 @@ pub struct MaterialBinding {
     /// The probe's skybox, for rays that escape everything the probe captured.
     pub sky: Option<Handle<Image>>,
     /// For a rough material: the cubemap prefiltered with the GGX lobe (the probe's, filtered
-    /// once it was; until then, and for a cubemap of your own, `environment` and its mips).
+    /// once it was; until then, and for a cubemap of your own, `environment` and its mips:
+    /// [`reads_box_mips`](Self::reads_box_mips)).
     pub rough_environment: Option<Handle<Image>>,
     /// The probe's row in the probe table (`None`: no probe, lookups from the cubemap's
     /// centre).
@@ -151,6 +152,15 @@ pub struct MaterialBinding {
     pub neighbour_environment: Option<Handle<Image>>,
     /// The neighbour's probe's skybox.
     pub neighbour_sky: Option<Handle<Image>>,
+}
+
+impl MaterialBinding {
+    /// Whether a rough material reads `environment` itself, with its box-filtered mips, rather
+    /// than a GGX-filtered chain (a new probe before its first filter pass, or your own
+    /// cubemap).
+    pub fn reads_box_mips(&self) -> bool {
+        self.rough_environment.is_some() && self.rough_environment == self.environment
+    }
 }
 
 impl Default for MaterialBinding {
@@ -221,6 +231,13 @@ impl RefractiveMaterial {
     /// Diamond: `n_d = 2.4175`, `V_d = 55.4`.
     pub fn diamond() -> Self {
         Self { ior: 2.4175, abbe: 55.4, ..Self::glass() }
+    }
+
+    /// Whether the material is rough: roughness above 0, as it is after sanitising (NaN and
+    /// negative values are smooth). The one test of it, for the shader variant, the binding
+    /// and the probe's filtering alike.
+    pub(crate) fn is_rough(&self) -> bool {
+        self.roughness > 0.0
     }
 
     /// The material with every value inside its documented range, and a message for each

@@ -252,18 +252,18 @@ pub(super) fn tag_samplers(
     rough.clear();
     for (entity, handle, use_probe, sampler) in &objects {
         let Some(material) = materials.get(&handle.0) else { continue };
-        if material.sanitized().0.roughness > 0.0
-            && let Some(p) = probe_of(entity, use_probe, &parents, |e| probes.contains(e))
+        let probe =
+            probe_of(entity, use_probe, &parents, |e| probes.contains(e)).filter(|p| probes.contains(*p));
+        if let Some(p) = probe
+            && material.is_rough()
         {
             rough.insert(p);
         }
-        let new = probe_of(entity, use_probe, &parents, |e| probes.contains(e))
-            .filter(|p| probes.contains(*p))
-            .map(|probe| ProbeSampler {
-                probe,
-                ior: (material.reflectance < 1.0).then_some(material.ior),
-                parallax: matches!(material.lookup, crate::optics::CubeLookup::Search { .. }),
-            });
+        let new = probe.map(|probe| ProbeSampler {
+            probe,
+            ior: (material.reflectance < 1.0).then_some(material.ior),
+            parallax: matches!(material.lookup, crate::optics::CubeLookup::Search { .. }),
+        });
         if sampler != new.as_ref() {
             match new {
                 Some(s) => commands.entity(entity).insert(s),
@@ -401,8 +401,7 @@ pub(super) fn bind_materials(
             ),
             None => (own_cubemaps.usable(handle.id(), entity, &material.environment), None, None, None),
         };
-        let rough_environment =
-            (material.sanitized().0.roughness > 0.0).then(|| chain.or_else(|| environment.clone())).flatten();
+        let rough_environment = material.is_rough().then(|| chain.or_else(|| environment.clone())).flatten();
         let binding = MaterialBinding {
             environment,
             sky,

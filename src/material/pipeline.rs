@@ -135,13 +135,7 @@ impl RefractiveMaterial {
             neighbour_slot: self.binding.neighbour.map_or(0, |(slot, _)| slot),
             roughness: o.roughness,
             ior: self.sanitized().0.ior,
-            rough_box: if self.binding.rough_environment.is_some()
-                && self.binding.rough_environment == self.binding.environment
-            {
-                1.0
-            } else {
-                0.0
-            },
+            rough_box: if self.binding.reads_box_mips() { 1.0 } else { 0.0 },
             samples,
         }
     }
@@ -293,7 +287,7 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
                 }
                 _ => 0,
             },
-            rough: o.roughness > 0.0 && material.binding.environment.is_some(),
+            rough: material.is_rough() && material.binding.environment.is_some(),
         }
     }
 }
