@@ -42,10 +42,15 @@ pub const MAX_INTERNAL_BOUNCES: u32 = 8;
 pub struct RefractiveMaterial {
     /// Unlit surface colour blended over the optics by `base_color_mix`.
     pub base_color: Color,
+    /// Multiplies `base_color` per texel (sRGB, read at the mesh's first UVs).
+    pub base_color_texture: Option<Handle<Image>>,
     /// 0: pure reflection/refraction; 1: only `base_color`. Range `[0, 1]`.
     pub base_color_mix: f32,
     /// Multiplies reflected and refracted light (a coloured mirror or glass). Linear, `>= 0`.
     pub tint: Color,
+    /// Multiplies `tint` per texel (sRGB, read at the mesh's first UVs): a stained or printed
+    /// mirror or glass, glTF's base colour texture of a transmissive or metal material.
+    pub tint_texture: Option<Handle<Image>>,
     /// Mirror reflectance `ρ` added on top of Fresnel: `F' = ρ + (1 − ρ)F`. 1 is a perfect
     /// mirror, 0 a bare dielectric. Range `[0, 1]`.
     pub reflectance: f32,
@@ -56,6 +61,20 @@ pub struct RefractiveMaterial {
     /// for what rough transmission approximates). Range `[0, 1]`: NaN and negative values
     /// become 0, values above 1 become 1.
     pub roughness: f32,
+    /// Multiplies `roughness` per texel by its green channel (linear), as glTF's and
+    /// `StandardMaterial`'s metallic-roughness texture does, so the same image can be used. A
+    /// material whose `roughness` is 0 stays smooth whatever the texture says: set the
+    /// roughness the texture's white stands for.
+    pub roughness_texture: Option<Handle<Image>>,
+    /// A tangent-space normal map (linear, not sRGB: load it with `is_srgb: false`, as for
+    /// `StandardMaterial`), read at the mesh's first UVs with the mesh's tangents
+    /// (`Mesh::generate_tangents`): the reflection, the refraction into the object, the search
+    /// and the lights use the mapped normal; the exits inside keep the exit surface's own. A
+    /// mesh without UVs or tangents is drawn with its own normals, with a warning.
+    pub normal_map_texture: Option<Handle<Image>>,
+    /// Flips the normal map's green channel: for maps authored for DirectX (`-Y`), as
+    /// `StandardMaterial::flip_normal_map_y`.
+    pub flip_normal_map_y: bool,
     /// Index of refraction `n_d` (at 587.6 nm). 1 is air: no bending, no Fresnel reflection.
     /// Range `[1, 4]`: values below 1 (which would need a denser outside medium), zero,
     /// negative or NaN values become 1, values above 4 become 4.
@@ -191,10 +210,15 @@ impl RefractiveMaterial {
     pub fn mirror() -> Self {
         Self {
             base_color: Color::WHITE,
+            base_color_texture: None,
             base_color_mix: 0.0,
             tint: Color::WHITE,
+            tint_texture: None,
             reflectance: 1.0,
             roughness: 0.0,
+            roughness_texture: None,
+            normal_map_texture: None,
+            flip_normal_map_y: false,
             ior: 1.0,
             abbe: f32::INFINITY,
             dispersion: DispersionSampling::PerChannel,

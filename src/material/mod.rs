@@ -96,6 +96,7 @@ impl Plugin for RefractiveMaterialPlugin {
                 (
                     (
                         report_bad_materials,
+                        report_missing_vertex_data,
                         recapture_on_material_edits,
                         (
                             binding::update_probe_table,
@@ -175,5 +176,48 @@ fn report_bad_materials(
                 warn!("RefractiveMaterial {id} (entities [{}]): {problem}", entities.join(", "));
             }
         }
+    }
+}
+
+/// Warns once per entity whose material reads a texture its mesh cannot map: no UVs (every
+/// texture), or no tangents (a normal map). The shader then leaves the texture out.
+fn report_missing_vertex_data(
+    users: Query<(Entity, &Mesh3d, &MeshMaterial3d<RefractiveMaterial>), Without<capture_twins::CaptureTwin>>,
+    materials: Res<Assets<RefractiveMaterial>>,
+    meshes: Res<Assets<Mesh>>,
+    mut warned: Local<bevy::platform::collections::HashSet<Entity>>,
+) {
+    warned.retain(|e| users.contains(*e));
+    for (entity, mesh, handle) in &users {
+        if warned.contains(&entity) {
+            continue;
+        }
+        let (Some(material), Some(mesh)) = (materials.get(&handle.0), meshes.get(&mesh.0)) else {
+            continue;
+        };
+        let textured = material.tint_texture.is_some()
+            || material.base_color_texture.is_some()
+            || material.roughness_texture.is_some()
+            || material.normal_map_texture.is_some();
+        if !textured {
+            continue;
+        }
+        // A mesh whose data went to the render world only cannot be asked: Bevy's own
+        // specialisation still decides, and nothing is said.
+        let (Ok(uvs), Ok(tangents)) = (
+            mesh.try_contains_attribute(Mesh::ATTRIBUTE_UV_0),
+            mesh.try_contains_attribute(Mesh::ATTRIBUTE_TANGENT),
+        ) else {
+            continue;
+        };
+        let problem = if !uvs {
+            "its mesh has no UVs (Mesh::ATTRIBUTE_UV_0): its textures are not read"
+        } else if material.normal_map_texture.is_some() && !tangents {
+            "its mesh has no tangents: the normal map is not read (call Mesh::generate_tangents)"
+        } else {
+            continue;
+        };
+        warn!("RefractiveMaterial {} (entity {entity}): {problem}", handle.id());
+        warned.insert(entity);
     }
 }

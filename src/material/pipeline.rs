@@ -171,6 +171,18 @@ pub struct RefractiveBindings {
     #[texture(11)]
     #[sampler(12)]
     albedo_table: Handle<Image>,
+    #[texture(13)]
+    #[sampler(14)]
+    tint_texture: Option<Handle<Image>>,
+    #[texture(15)]
+    #[sampler(16)]
+    base_color_texture: Option<Handle<Image>>,
+    #[texture(17)]
+    #[sampler(18)]
+    roughness_texture: Option<Handle<Image>>,
+    #[texture(19)]
+    #[sampler(20)]
+    normal_map_texture: Option<Handle<Image>>,
 }
 
 impl AsBindGroup for RefractiveMaterial {
@@ -204,6 +216,10 @@ impl AsBindGroup for RefractiveMaterial {
             neighbour_sky: b.neighbour_sky.clone(),
             rough_environment: b.rough_environment.clone(),
             albedo_table: ALBEDO_TABLE,
+            tint_texture: self.tint_texture.clone(),
+            base_color_texture: self.base_color_texture.clone(),
+            roughness_texture: self.roughness_texture.clone(),
+            normal_map_texture: self.normal_map_texture.clone(),
         }
         .unprepared_bind_group(layout, render_device, param, force_no_bindless)
     }
@@ -250,6 +266,26 @@ pub struct RefractiveMaterialKey {
     /// Roughness above 0 with a cubemap bound: rays read the GGX-prefiltered cubemap. A smooth
     /// material's variant has no rough code at all, so it renders exactly as without it.
     pub rough: bool,
+    /// Which textures are read: tint, base colour, roughness (only by the rough variant), the
+    /// normal map, and whether its green channel is flipped. Each reads nothing without the
+    /// mesh's UVs (and the normal map without its tangents): Bevy's `VERTEX_UVS_A` and
+    /// `VERTEX_TANGENTS` decide that in the shader.
+    pub textures: TextureKey,
+}
+
+/// Which textures a [`RefractiveMaterial`] reads (part of [`RefractiveMaterialKey`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct TextureKey {
+    /// [`RefractiveMaterial::tint_texture`].
+    pub tint: bool,
+    /// [`RefractiveMaterial::base_color_texture`].
+    pub base_color: bool,
+    /// [`RefractiveMaterial::roughness_texture`], on a rough material.
+    pub roughness: bool,
+    /// [`RefractiveMaterial::normal_map_texture`].
+    pub normal_map: bool,
+    /// [`RefractiveMaterial::flip_normal_map_y`], with a normal map.
+    pub flip_normal_map_y: bool,
 }
 
 impl From<&RefractiveMaterial> for RefractiveMaterialKey {
@@ -288,6 +324,15 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
                 _ => 0,
             },
             rough: material.is_rough() && material.binding.environment.is_some(),
+            textures: TextureKey {
+                tint: material.tint_texture.is_some(),
+                base_color: material.base_color_texture.is_some(),
+                roughness: material.roughness_texture.is_some()
+                    && material.is_rough()
+                    && material.binding.environment.is_some(),
+                normal_map: material.normal_map_texture.is_some(),
+                flip_normal_map_y: material.normal_map_texture.is_some() && material.flip_normal_map_y,
+            },
         }
     }
 }
@@ -306,6 +351,11 @@ impl RefractiveMaterialKey {
             (self.probe_environment, "PRISM_PROBE_ENVIRONMENT"),
             (self.absorption, "PRISM_ABSORPTION"),
             (self.rough, "PRISM_ROUGH"),
+            (self.textures.tint, "PRISM_TINT_TEXTURE"),
+            (self.textures.base_color, "PRISM_BASE_COLOR_TEXTURE"),
+            (self.textures.roughness, "PRISM_ROUGHNESS_TEXTURE"),
+            (self.textures.normal_map, "PRISM_NORMAL_MAP"),
+            (self.textures.flip_normal_map_y, "PRISM_FLIP_NORMAL_MAP_Y"),
         ] {
             if on {
                 defs.push(name.into());

@@ -72,6 +72,19 @@ struct RefractiveMaterial {
 @group(#{MATERIAL_BIND_GROUP}) @binding(10) var rough_environment: texture_cube<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(11) var albedo_table: texture_2d<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(12) var linear_sampler: sampler;
+// The textures (each read only with its shader definition and the mesh's UVs).
+@group(#{MATERIAL_BIND_GROUP}) @binding(13) var tint_texture: texture_2d<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(14) var tint_sampler: sampler;
+@group(#{MATERIAL_BIND_GROUP}) @binding(15) var base_color_texture: texture_2d<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(16) var base_color_sampler: sampler;
+@group(#{MATERIAL_BIND_GROUP}) @binding(17) var roughness_texture: texture_2d<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(18) var roughness_sampler: sampler;
+@group(#{MATERIAL_BIND_GROUP}) @binding(19) var normal_map_texture: texture_2d<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(20) var normal_map_sampler: sampler;
+
+// This fragment's perceptual roughness: the material's times its roughness texture's green
+// channel (read by the rough variant only).
+var<private> surface_roughness: f32;
 
 
 // The share of the pixel's light a path of RGB weight `w` carries (its strongest channel, as
@@ -198,15 +211,15 @@ fn direct_specular(p: vec3<f32>, n: vec3<f32>, v: vec3<f32>, frag: vec4<f32>, in
     input.layers[0].N = n;
     input.layers[0].R = reflect(-v, n);
     input.layers[0].NdotV = n_dot_v;
-    input.layers[0].perceptual_roughness = material.roughness;
-    input.layers[0].roughness = lighting::perceptualRoughnessToRoughness(material.roughness);
+    input.layers[0].perceptual_roughness = surface_roughness;
+    input.layers[0].roughness = lighting::perceptualRoughnessToRoughness(surface_roughness);
     input.P = p;
     input.V = v;
     input.diffuse_color = vec3(0.0);
     input.metallic = metallic;
     input.F0_dielectric = vec3(f0);
     input.F0_metallic = vec3(1.0);
-    input.F_ab = lighting::F_AB(material.roughness, n_dot_v);
+    input.F_ab = lighting::F_AB(surface_roughness, n_dot_v);
     let receiver = (mesh[instance].flags & MESH_FLAGS_SHADOW_RECEIVER_BIT) != 0u;
     let world = vec4(p, 1.0);
     let view_z = dot(vec4(view.view_from_world[0].z, view.view_from_world[1].z, view.view_from_world[2].z, view.view_from_world[3].z), world);
@@ -372,7 +385,7 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
 #ifdef PRISM_ROUGH
     // The lobe of the way in and of the first exit (optics::rough::combined_alpha); later
     // exits read the same width.
-    let alpha = material.roughness * material.roughness;
+    let alpha = surface_roughness * surface_roughness;
     f_ray.alpha = rough::combined_alpha(alpha_in, rough::transmitted_alpha(alpha, x.spread));
 #endif
     var out = vec3(0.0);
@@ -407,13 +420,32 @@ fn inner_radiance(origin: vec3<f32>, dir: vec3<f32>, ior: f32, bounces: u32, thr
 // optics::SurfaceOptics::shade_through
 @fragment
 fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @location(0) vec4<f32> {
+    // The textures, read first (in uniform control flow, for their mip levels).
+    var tint = material.tint.rgb;
+    var base_color = material.base_color.rgb;
+    surface_roughness = material.roughness;
+#ifdef VERTEX_UVS_A
+#ifdef PRISM_TINT_TEXTURE
+    tint *= textureSample(tint_texture, tint_sampler, in.uv).rgb;
+#endif
+#ifdef PRISM_BASE_COLOR_TEXTURE
+    base_color *= textureSample(base_color_texture, base_color_sampler, in.uv).rgb;
+#endif
+#ifdef PRISM_ROUGHNESS_TEXTURE
+    surface_roughness *= clamp(textureSample(roughness_texture, roughness_sampler, in.uv).g, 0.0, 1.0);
+#endif
+#ifdef PRISM_NORMAL_MAP
+    let normal_texel = textureSample(normal_map_texture, normal_map_sampler, in.uv).rgb;
+#endif
+#endif
     let to_surface = in.world_position.xyz - view.world_position;
     let eye_distance = length(to_surface);
     let incident = to_surface / max(eye_distance, 1e-20);
     // A zero-length or non-finite normal (bad mesh data) counts as facing the eye.
     var n = in.world_normal;
     let len2 = dot(n, n);
-    if len2 > 1e-12 && len2 < 1e30 {
+    let usable_normal = len2 > 1e-12 && len2 < 1e30;
+    if usable_normal {
         n = n * inverseSqrt(len2);
     } else {
         n = -incident;
@@ -427,10 +459,27 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     let turned_over = determinant(mat3x3(m[0].xyz, m[1].xyz, m[2].xyz)) < 0.0;
     let away = dot(n, incident) > 0.0;
     let inside = away && front_facing == turned_over;
+#ifdef PRISM_NORMAL_MAP
+#ifdef VERTEX_TANGENTS
+#ifdef VERTEX_UVS_A
+    // The mapped normal (optics::mapped_normal) of the outside; seen from inside, reversed.
+    // Which side the eye is on is the mesh's to say, not the map's.
+    var flip_y = false;
+#ifdef PRISM_FLIP_NORMAL_MAP_Y
+    flip_y = true;
+#endif
+    n = optics::mapped_normal(select(n, in.world_normal, usable_normal), in.world_tangent, normal_texel, flip_y);
+#endif
+#endif
+#endif
     if inside {
         n = -n;
-    } else if away {
-        n -= 2.0 * dot(n, incident) * incident;
+    }
+    // A normal facing away from the eye (interpolated near a silhouette, or mapped) is mirrored
+    // about the view plane to face it.
+    let facing = dot(n, incident);
+    if facing > 0.0 {
+        n -= 2.0 * facing * incident;
     }
     let cos_i = clamp(-dot(n, incident), 0.0, 1.0);
     let position = in.world_position.xyz;
@@ -442,7 +491,7 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     var alpha = 0.0;
     var read_mirrored = mirrored;
 #ifdef PRISM_ROUGH
-    alpha = material.roughness * material.roughness;
+    alpha = surface_roughness * surface_roughness;
     read_mirrored = rough::dominant_direction(n, mirrored, alpha);
     f_mirrored.alpha = alpha;
 #endif
@@ -544,11 +593,11 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
 #endif
 
     let surface_light = radiance(position, surface_dir, carried(surface_weight), surface_f);
-    var color = material.tint.rgb * (surface_weight * surface_light + refracted);
+    var color = tint * (surface_weight * surface_light + refracted);
 #ifdef PRISM_ROUGH
     // Single scattering keeps this share of what the rough surface reflects and transmits
     // (the split sum's DFG term with Fresnel 1, optics::rough::albedo).
-    color *= rough::albedo(albedo_table, linear_sampler, material.roughness, cos_i);
+    color *= rough::albedo(albedo_table, linear_sampler, surface_roughness, cos_i);
     if !inside {
 #ifdef PRISM_MIRROR
         let metallic = 1.0;
@@ -556,7 +605,7 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
         let metallic = material.reflectance;
 #endif
         let f0 = pow((material.ior - 1.0) / (material.ior + 1.0), 2.0);
-        color += material.tint.rgb * direct_specular(position, n, -incident, in.position, in.instance_index, metallic, f0);
+        color += tint * direct_specular(position, n, -incident, in.position, in.instance_index, metallic, f0);
     }
 #endif
 #ifdef PRISM_ABSORPTION
@@ -564,5 +613,5 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
         color *= exp(-material.absorption.xyz * eye_distance);
     }
 #endif
-    return vec4(mix(color, material.base_color.rgb, material.base_color_mix), 1.0);
+    return vec4(mix(color, base_color, material.base_color_mix), 1.0);
 }

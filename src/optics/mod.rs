@@ -74,6 +74,23 @@ pub fn refract(incident: Vec3, normal: Vec3, eta: f32) -> Option<Vec3> {
     if k < 0.0 { None } else { Some(eta * incident + (eta * cos_i - k.sqrt()) * normal) }
 }
 
+/// The normal a tangent-space normal map gives: `texel` (the map's RGB in `[0, 1]`, linear)
+/// decoded to `2·texel − 1` (its green flipped for maps authored for DirectX), in the frame of
+/// the interpolated `normal` and the mesh's `tangent` (`w`: the bitangent's sign), as
+/// `StandardMaterial`'s mikktspace normal mapping (neither is renormalised first, so the map
+/// inverts the baker exactly). A degenerate result (zero or non-finite) keeps `normal`,
+/// normalised.
+pub fn mapped_normal(normal: Vec3, tangent: Vec4, texel: Vec3, flip_y: bool) -> Vec3 {
+    let mut nt = texel * 2.0 - Vec3::ONE;
+    if flip_y {
+        nt.y = -nt.y;
+    }
+    let bitangent = tangent.w * normal.cross(tangent.truncate());
+    let m = nt.x * tangent.truncate() + nt.y * bitangent + nt.z * normal;
+    let len2 = m.length_squared();
+    if len2 > 1e-12 && len2 < 1e30 { m / len2.sqrt() } else { normal.normalize_or(Vec3::Z) }
+}
+
 /// Critical angle (radians) for light going from index `n_inside` into `n_outside`
 /// (`n_inside > n_outside`); `None` when there is no total internal reflection.
 pub fn critical_angle(n_inside: f32, n_outside: f32) -> Option<f32> {
@@ -410,6 +427,25 @@ mod tests {
 
     fn close(a: f32, b: f32, tol: f32) -> bool {
         (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn a_normal_map_turns_the_normal_in_the_tangent_frame() {
+        let (n, t) = (Vec3::Z, Vec4::new(1.0, 0.0, 0.0, 1.0));
+        // A flat texel keeps the normal; one tilted toward +u turns it toward the tangent.
+        assert!(mapped_normal(n, t, Vec3::new(0.5, 0.5, 1.0), false).abs_diff_eq(n, 1e-6));
+        let a = 0.3f32;
+        let tilted = mapped_normal(n, t, (Vec3::new(a.sin(), 0.0, a.cos()) + Vec3::ONE) * 0.5, false);
+        assert!(tilted.abs_diff_eq(Vec3::new(a.sin(), 0.0, a.cos()), 1e-5), "{tilted}");
+        // Green tilts along the bitangent `w · (n × t)` (up, −v in Bevy's UVs): +Y here, −Y with
+        // the flip or a mirrored frame.
+        let up = (Vec3::new(0.0, a.sin(), a.cos()) + Vec3::ONE) * 0.5;
+        assert!(mapped_normal(n, t, up, false).y > 0.29);
+        assert!(mapped_normal(n, t, up, true).y < -0.29);
+        assert!(mapped_normal(n, t.truncate().extend(-1.0), up, false).y < -0.29);
+        // An unnormalised frame gives a unit normal; a degenerate texel keeps the normal.
+        assert!((mapped_normal(2.0 * n, 3.0 * t, up, false).length() - 1.0).abs() < 1e-5);
+        assert!(mapped_normal(2.0 * n, t, Vec3::splat(0.5), false).abs_diff_eq(n, 1e-6));
     }
 
     #[test]

@@ -17,6 +17,19 @@ fn finite(c: vec3<f32>) -> vec3<f32> {
     return select(vec3(0.0), c, abs(c) <= vec3(3.0e38));
 }
 
+// optics::mapped_normal: the tangent-space normal map's `texel` in the frame of the
+// interpolated `normal` and the mesh's `tangent` (mikktspace, as bevy_pbr's
+// apply_normal_mapping); `flip_y` for maps authored for DirectX.
+fn mapped_normal(normal: vec3<f32>, tangent: vec4<f32>, texel: vec3<f32>, flip_y: bool) -> vec3<f32> {
+    var nt = texel * 2.0 - 1.0;
+    nt.y = select(nt.y, -nt.y, flip_y);
+    let bitangent = tangent.w * cross(normal, tangent.xyz);
+    let m = nt.x * tangent.xyz + nt.y * bitangent + nt.z * normal;
+    let len2 = dot(m, m);
+    let n2 = max(dot(normal, normal), 1e-20);
+    return select(normal * inverseSqrt(n2), m * inverseSqrt(max(len2, 1e-20)), len2 > 1e-12 && len2 < 1e30);
+}
+
 // optics::fresnel_exact
 fn fresnel_exact(cos_i: f32, n_i: f32, n_t: f32) -> f32 {
     if n_i == n_t {

@@ -26,3 +26,4 @@ mod skybox;
 #[cfg(feature = "eval")]
 mod speckles;
 mod stability;
+mod textures;

@@ -14,7 +14,8 @@
 //! spawned after its mesh was extracted) refract at one interface as predicted instead of
 //! panicking; a material whose probe is despawned lets go of its cubemap, sky and slot (also
 //! once a new probe takes the slot); a scene camera's flat (2D) skybox is not bound as the
-//! probes' sky (the glass shows the clear colour, the box beside its own).
+//! probes' sky (the glass shows the clear colour, the box beside its own); rough glass with the
+//! eye or a point light inside stays finite and bounded.
 
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
@@ -164,6 +165,43 @@ fn eye_inside_glass_sees_total_internal_reflection() {
     // 5 %: near the critical angle the reflections magnify the backdrop's edges, and their
     // texel blur, beyond the 2-pixel allowance.
     assert_matches(&view, predict, 0.03, 5.0);
+}
+
+/// Rough glass where its approximations break: the eye inside a rough sphere (roughness 0.4,
+/// total internal reflection beyond 41.8°) beside a point light inside it, and a sphere of
+/// roughness 1 seen from outside with the light at its centre and rays at grazing angles on
+/// its rim. No NaN; outside, no black texel; nothing brighter than the brightest radiance in
+/// the scene (the backdrop's 0.9: a light inside glass lights no highlight on it, since every
+/// facet faces away from it); inside, the view is not black where rays leave (more than a
+/// tenth of it).
+#[test]
+fn rough_glass_with_the_eye_or_a_light_inside_stays_bounded() {
+    let backdrop = Backdrop::quadrants(6.0, 20.0);
+    let brightest = 0.9 + 0.02;
+    for (roughness, eye, target) in [
+        (0.4, Vec3::new(0.0, 0.0, 1.4), Vec3::new(-2.0, 0.0, 1.4)),
+        (1.0, Vec3::new(0.0, 0.0, 6.0), Vec3::ZERO),
+    ] {
+        let inside = eye.length() < 2.0;
+        let mut r = renderer();
+        backdrop.spawn(&mut r);
+        let material = RefractiveMaterial { roughness, ior: 1.5, ..RefractiveMaterial::glass() };
+        spawn_refractive_sphere(&mut r, Vec3::ZERO, 2.0, material, 64);
+        r.world_mut().spawn((
+            PointLight { intensity: 1e6, range: 20.0, shadow_maps_enabled: true, ..default() },
+            Transform::from_translation(if inside { Vec3::new(-0.5, 0.3, 0.8) } else { Vec3::ZERO }),
+        ));
+        spawn_camera(&mut r, eye, target);
+        let view = if inside {
+            settle_any(&mut r, &format!("rough_inside_{roughness}"))
+        } else {
+            settle(&mut r, &format!("rough_light_inside_{roughness}"))
+        };
+        let max = view.pixels.iter().map(|p| p.truncate().max_element()).fold(0.0, f32::max);
+        assert!(max <= brightest, "roughness {roughness}: a texel of {max}");
+        let lit = view.pixels.iter().filter(|p| p.truncate().max_element() > 0.02).count();
+        assert!(lit * 10 > view.pixels.len(), "roughness {roughness}: only {lit} texels are not black");
+    }
 }
 
 /// A mesh with zero-length and NaN normals renders finite colours: such texels shade as if
