@@ -8,6 +8,8 @@
 #   scripts/cost_ab.sh [PAIRS] [SCENE ...]      (default: 8 pairs of mirror_glass and glass_suzanne)
 #   BASELINE=<git revision> scripts/cost_ab.sh ...   the default method of this tree against the
 #                                                    same method built from that revision
+#   AGAINST=cubemap scripts/cost_ab.sh ...           the default against itself with every flat
+#                                                    mirror on its cubemap (`--planar cubemap`)
 # Writes bench/results/cost-ab-<date>-<adapter>.csv (or -2, -3, ... beside an earlier one of
 # the day) and prints the summary.
 set -euo pipefail
@@ -31,7 +33,7 @@ for line in sys.stdin:
 }
 BIN="$TMP/render_scene"
 cp "$(build)" "$BIN"
-A=seed
+A="${AGAINST:-seed}"
 if [ -n "${BASELINE:-}" ]; then
     # The baseline's sources in a worktree (its binary reads the assets there); the shared
     # target directory keeps the dependencies. Its package is renamed (the library keeps its
@@ -57,6 +59,7 @@ for scene in "${SCENES[@]}"; do
         for method in "${order[@]}"; do
             case "$method" in
                 seed) run=("$BIN" --technique seed) ;;
+                cubemap) run=("$BIN" --technique prism --planar cubemap) ;;
                 baseline) run=("$BASE_BIN" --technique prism) ;;
                 default) run=("$BIN" --technique prism) ;;
             esac
@@ -83,7 +86,7 @@ cp "$ROWS" "$OUT"
 python3 - "$OUT" <<'EOF'
 import csv, statistics, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
-a = "baseline" if any(r["method"] == "baseline" for r in rows) else "seed"
+a = next(m for m in ("baseline", "cubemap", "seed") if any(r["method"] == m for r in rows))
 print(f"{rows[0]['adapter']}, frame time default ÷ {a} per pair (probes updating; with probes paused)")
 for scene in dict.fromkeys(r["scene"] for r in rows):
     pairs = {}

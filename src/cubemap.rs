@@ -20,6 +20,23 @@ use bevy::transform::components::Transform;
 /// Texel format of face images and probe cubemaps: half-float HDR, filterable everywhere.
 pub const FORMAT: TextureFormat = TextureFormat::Rgba16Float;
 
+/// A render target of `layers` layers in [`FORMAT`] that can also be sampled and copied from
+/// and to: a capture face, a planar view.
+pub(crate) fn view_target(width: u32, height: u32, layers: u32) -> bevy::image::Image {
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureUsages};
+    let mut image = bevy::image::Image::new_uninit(
+        Extent3d { width, height, depth_or_array_layers: layers },
+        TextureDimension::D2,
+        FORMAT,
+        bevy::asset::RenderAssetUsages::default(),
+    );
+    image.texture_descriptor.usage = TextureUsages::TEXTURE_BINDING
+        | TextureUsages::COPY_SRC
+        | TextureUsages::COPY_DST
+        | TextureUsages::RENDER_ATTACHMENT;
+    image
+}
+
 /// Distance stored in a probe cubemap's alpha channel where a texel saw only the background:
 /// the largest finite half float (not infinity, so that bilinear filtering stays finite).
 pub const BACKGROUND_DISTANCE: f32 = 65504.0;

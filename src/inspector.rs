@@ -127,6 +127,7 @@ fn inspector_contents(
         stats.faces_due.saturating_sub(stats.faces_rendered),
         stats.faces_unseen
     ));
+    ui.label(format!("{} planar views this frame (outside the budget)", stats.planar_views));
     ui.label(format!(
         "{} probe lights · {} filtering this frame · {} filter passes",
         light_stats.lights, light_stats.filtering, light_stats.filtered

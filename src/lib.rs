@@ -92,6 +92,7 @@ mod light;
 mod material;
 #[doc(hidden)]
 pub mod optics;
+mod planar;
 mod probe;
 mod skybox;
 
@@ -101,6 +102,7 @@ pub use api::*;
 
 pub use light::{LightStats, environment_light};
 pub use material::{DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, check_cube_texture};
+pub use planar::MAX_PLANAR_VIEWS;
 pub use probe::{ProbeSampler, ProbeSchedule, ProbeSky, ProbeStats, RecaptureProbes};
 pub use skybox::{ConversionReport, EquirectSkyboxCubemap, MAX_FACE_SIZE, equirect_to_cubemap};
 
@@ -110,6 +112,7 @@ mod api {
     pub use crate::light::{LightVolume, ProbeLight};
     pub use crate::material::{CaptureShading, RefractiveMaterial, UseProbe};
     pub use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
+    pub use crate::planar::{PlanarMode, PlanarReflection, PlanarViewCamera};
     pub use crate::probe::{
         AutoResolution, BakedCubemap, CaptureBudget, LightClustering, ProbeBackground, ProbeCubemap,
         ProbeFaceCamera, ProbeReady, ProbeSystems, ProbeUpdate, ReflectionProbe,
@@ -129,6 +132,7 @@ pub mod prelude {
 pub mod internal {
     pub use crate::bake::{ktx2_cubemap, read_ktx2};
     pub use crate::material::{CAPTURE_MIRROR_SEARCH, MaterialBinding};
+    pub use crate::planar::{MeshPlane, PlanarRow};
     pub use crate::probe::{DEMAND_GAIN, check_cubemap};
     pub use crate::skybox::equirect_uv;
 }
@@ -166,5 +170,6 @@ impl Plugin for PrismPlugin {
             bake::BakePlugin,
             skybox::SkyboxPlugin,
         ));
+        planar::plugin(app);
     }
 }

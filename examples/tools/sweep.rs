@@ -31,7 +31,7 @@ use clap::Parser;
 use common::cli;
 
 /// The canonical scenes, in the order of the issue.
-const SCENES: [&str; 15] = [
+const SCENES: [&str; 17] = [
     "mirror_glass",
     "seed_scene",
     "glass_suzanne",
@@ -47,6 +47,8 @@ const SCENES: [&str; 15] = [
     "rough_metal",
     "frosted_glass",
     "rough_mixed",
+    "wall_mirror",
+    "pond",
 ];
 
 /// Renders every canonical scene under many methods and scores them against Mitsuba.
@@ -110,6 +112,9 @@ fn methods(height: u32, quick: bool) -> Vec<Method> {
     let full = bevy_prism::CaptureShading::Full;
     list.push(knob("full shading in captures".into(), Method { capture_shading: full, ..d.clone() }));
     list.push(knob("no neighbour tracing".into(), Method { neighbour: false, ..d.clone() }));
+    let cubemap = bevy_prism::prelude::PlanarMode::Cubemap;
+    list.push(knob("cubemap flat mirrors (no planar views)".into(), Method { planar: cubemap, ..d.clone() }));
+    list.push(knob("planar views at half resolution".into(), Method { planar_scale: 0.5, ..d.clone() }));
     list.push(knob(
         "one interface (no exit surface)".into(),
         Method { exit: ExitSurface::None, ..d.clone() },

@@ -62,6 +62,11 @@ pub struct Method {
     /// How Bevy clusters lights (the plugin's [`LightClustering`]; the same for every
     /// technique unless set).
     pub light_clustering: LightClustering,
+    /// Whether flat mirrors get planar views ([`PlanarMode`](crate::PlanarMode) on every
+    /// mirror; the plugin's default is `Auto`).
+    pub planar: crate::PlanarMode,
+    /// Planar view size over the camera's ([`PlanarReflection::resolution_scale`](crate::PlanarReflection::resolution_scale)).
+    pub planar_scale: f32,
     /// A name for tables; [`label`](Self::label) describes the knobs when empty.
     pub name: String,
 }
@@ -85,6 +90,8 @@ impl Default for Method {
             capture_shading: CaptureShading::Simplified,
             neighbour: true,
             light_clustering: LightClustering::Cpu,
+            planar: crate::PlanarMode::Auto,
+            planar_scale: 1.0,
             name: String::new(),
         }
     }
@@ -136,6 +143,16 @@ impl Method {
         let capture = match self.light_clustering {
             LightClustering::Cpu => capture,
             LightClustering::Gpu => format!("{capture} gpu-clustering"),
+        };
+        let capture = match self.planar {
+            crate::PlanarMode::Auto => capture,
+            crate::PlanarMode::Always => format!("{capture} planar:always"),
+            crate::PlanarMode::Cubemap => format!("{capture} planar:cubemap"),
+        };
+        let capture = if self.planar_scale == 1.0 {
+            capture
+        } else {
+            format!("{capture} planar-scale:{}", self.planar_scale)
         };
         format!(
             "prism {res}{near} {} {} {}b {} exit:{}+{}{capture}",
@@ -219,6 +236,21 @@ impl Method {
                 }
             }
             "--light-clustering" => self.light_clustering = parse_light_clustering(value)?,
+            "--planar" => {
+                self.planar = match value {
+                    "auto" => crate::PlanarMode::Auto,
+                    "always" => crate::PlanarMode::Always,
+                    "cubemap" => crate::PlanarMode::Cubemap,
+                    _ => return Err(format!("--planar {value:?}: expected auto, always or cubemap")),
+                }
+            }
+            "--planar-scale" => {
+                self.planar_scale = value
+                    .parse::<f32>()
+                    .ok()
+                    .filter(|s| *s > 0.0 && *s <= 1.0)
+                    .ok_or(format!("--planar-scale {value:?}: expected a number in (0, 1]"))?
+            }
             "--bounces" => {
                 self.bounces =
                     value.parse().map_err(|_| format!("--bounces {value:?}: expected an integer >= 0"))?

@@ -180,7 +180,11 @@ fn spawn_object(world: &mut World, i: usize, object: &Object, method: &Method) -
         (MaterialDesc::Checker { .. }, _) => unreachable!("handled above"),
         (m, Technique::Prism) => {
             let material = world.resource_mut::<Assets<RefractiveMaterial>>().add(refractive(m, method));
-            world.entity_mut(id).insert((MeshMaterial3d(material), probe(object, method)));
+            world.entity_mut(id).insert((
+                MeshMaterial3d(material),
+                probe(object, method),
+                crate::PlanarReflection { mode: method.planar, resolution_scale: method.planar_scale },
+            ));
             Some(id)
         }
         (m, Technique::Standard) => {

@@ -171,6 +171,9 @@ pub struct MaterialBinding {
     pub neighbour_environment: Option<Handle<Image>>,
     /// The neighbour's probe's skybox.
     pub neighbour_sky: Option<Handle<Image>>,
+    /// A planar mirror's array texture of planar views and its first row in the planar table
+    /// (`crate::planar`).
+    pub planar: Option<(Handle<Image>, u32)>,
 }
 
 impl MaterialBinding {
@@ -195,6 +198,7 @@ impl Default for MaterialBinding {
             neighbour: None,
             neighbour_environment: None,
             neighbour_sky: None,
+            planar: None,
         }
     }
 }
@@ -262,6 +266,14 @@ impl RefractiveMaterial {
     /// and the probe's filtering alike.
     pub(crate) fn is_rough(&self) -> bool {
         self.roughness > 0.0
+    }
+
+    /// Whether the material reads any texture (which its mesh must have UVs for).
+    pub(crate) fn reads_textures(&self) -> bool {
+        self.tint_texture.is_some()
+            || self.base_color_texture.is_some()
+            || self.roughness_texture.is_some()
+            || self.normal_map_texture.is_some()
     }
 
     /// The material with every value inside its documented range, and a message for each

@@ -307,6 +307,7 @@ pub(super) fn bind_materials(
     mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
     mut shared: ResMut<SharedCopies>,
     mut own_cubemaps: CubemapCheck,
+    planar: Res<crate::planar::PlanarMirrors>,
 ) {
     for event in mesh_events.read() {
         if let AssetEvent::Modified { id } | AssetEvent::Removed { id } = event {
@@ -413,6 +414,7 @@ pub(super) fn bind_materials(
             neighbour: neighbour.as_ref().map(|(n, _, _)| *n),
             neighbour_environment: neighbour.as_ref().map(|(_, cube, _)| cube.clone()),
             neighbour_sky: neighbour.and_then(|(_, _, sky)| sky),
+            planar: planar.binding(entity),
         };
         let original = shared.0.get(&handle.id()).copied().unwrap_or(handle.id());
         match bound.get(&handle.id()) {

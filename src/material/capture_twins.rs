@@ -48,7 +48,7 @@ pub enum CaptureShading {
 
 /// On a capture twin: the entity it stands in for.
 #[derive(Component, Clone, Copy, Debug)]
-pub(super) struct CaptureTwin(Entity);
+pub(crate) struct CaptureTwin(Entity);
 
 /// On an entity with a [`RefractiveMaterial`]: its capture twin.
 #[derive(Component, Clone, Copy, Debug)]

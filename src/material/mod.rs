@@ -41,6 +41,9 @@
 //!   (Walter et al. 2007; Karis 2013's split sum; see [`optics::rough`]). Bevy's lights add
 //!   their GGX highlights to the reflected lobe, through Bevy's clusters and shadow maps
 //!   (`bevy_pbr::lighting`); a smooth surface shows none, as in a path tracer.
+//! - **Planar mirrors** (`crate::planar`): a smooth mirror on a flat mesh or slab, seen by a
+//!   camera with a planar view of it, takes `env(R)` from that view at the fragment's own
+//!   position (the camera mirrored in the plane sees there what the reflected ray meets).
 //! - Finally `colour = mix(tint · (F'·env(R) + (1 − F')·through), base_color, base_color_mix)`
 //!   (times the albedo `E(μ, α)` when rough).
 //!
@@ -78,6 +81,7 @@ pub use asset::{
 };
 pub use capture_twins::CAPTURE_MIRROR_SEARCH;
 pub use capture_twins::CaptureShading;
+pub(crate) use capture_twins::CaptureTwin;
 pub use environment::check_cube_texture;
 
 /// Registers the material; added by [`PrismPlugin`](crate::PrismPlugin).
@@ -101,7 +105,7 @@ impl Plugin for RefractiveMaterialPlugin {
                         (
                             binding::update_probe_table,
                             exit_maps::update_exit_maps,
-                            binding::bind_materials,
+                            binding::bind_materials.after(crate::planar::PlanarSystems),
                             capture_twins::update_capture_twins,
                         )
                             .chain(),
@@ -124,7 +128,7 @@ impl Plugin for RefractiveMaterialPlugin {
 
 /// The vertex positions of a triangle mesh, if it has them as `Float32x3`; an error if its
 /// data has left the main world ([`MESH_IN_RENDER_WORLD_ONLY`]).
-fn mesh_positions(mesh: &Mesh) -> Result<Option<Vec<Vec3>>, &'static str> {
+pub(crate) fn mesh_positions(mesh: &Mesh) -> Result<Option<Vec<Vec3>>, &'static str> {
     match mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION) {
         Err(_) => Err(MESH_IN_RENDER_WORLD_ONLY),
         Ok(Some(bevy::mesh::VertexAttributeValues::Float32x3(p))) => {
@@ -179,28 +183,55 @@ fn report_bad_materials(
     }
 }
 
-/// Warns once per entity whose material reads a texture its mesh cannot map: no UVs (every
-/// texture), or no tangents (a normal map). The shader then leaves the texture out.
+/// Warns once per entity and mesh-material pair whose material reads a texture its mesh cannot
+/// map: no UVs (every texture), or no tangents (a normal map). The shader then leaves the
+/// texture out. Entities are looked at only when their mesh or material changed, and until both
+/// are loaded.
 fn report_missing_vertex_data(
-    users: Query<(Entity, &Mesh3d, &MeshMaterial3d<RefractiveMaterial>), Without<capture_twins::CaptureTwin>>,
+    users: Query<
+        (Entity, Ref<Mesh3d>, Ref<MeshMaterial3d<RefractiveMaterial>>),
+        Without<capture_twins::CaptureTwin>,
+    >,
     materials: Res<Assets<RefractiveMaterial>>,
     meshes: Res<Assets<Mesh>>,
-    mut warned: Local<bevy::platform::collections::HashSet<Entity>>,
+    mut mesh_events: MessageReader<AssetEvent<Mesh>>,
+    mut material_events: MessageReader<AssetEvent<RefractiveMaterial>>,
+    mut pending: Local<bevy::platform::collections::HashSet<Entity>>,
+    mut warned: Local<
+        bevy::platform::collections::HashMap<Entity, (AssetId<Mesh>, AssetId<RefractiveMaterial>)>,
+    >,
 ) {
-    warned.retain(|e| users.contains(*e));
-    for (entity, mesh, handle) in &users {
-        if warned.contains(&entity) {
-            continue;
+    use bevy::platform::collections::HashSet;
+    fn changed<A: Asset>(e: &AssetEvent<A>) -> Option<AssetId<A>> {
+        match e {
+            AssetEvent::Added { id }
+            | AssetEvent::Modified { id }
+            | AssetEvent::LoadedWithDependencies { id } => Some(*id),
+            _ => None,
         }
+    }
+    let new_meshes: HashSet<AssetId<Mesh>> = mesh_events.read().filter_map(changed).collect();
+    let new_materials: HashSet<AssetId<RefractiveMaterial>> =
+        material_events.read().filter_map(changed).collect();
+    for (entity, mesh, handle) in &users {
+        if mesh.is_changed()
+            || handle.is_changed()
+            || new_meshes.contains(&mesh.id())
+            || new_materials.contains(&handle.id())
+        {
+            pending.insert(entity);
+        }
+    }
+    warned.retain(|e, _| users.contains(*e));
+    pending.retain(|entity| {
+        let Ok((_, mesh, handle)) = users.get(*entity) else { return false };
+        let pair = (mesh.id(), handle.id());
         let (Some(material), Some(mesh)) = (materials.get(&handle.0), meshes.get(&mesh.0)) else {
-            continue;
+            // Not loaded yet: looked at again next frame.
+            return true;
         };
-        let textured = material.tint_texture.is_some()
-            || material.base_color_texture.is_some()
-            || material.roughness_texture.is_some()
-            || material.normal_map_texture.is_some();
-        if !textured {
-            continue;
+        if !material.reads_textures() {
+            return false;
         }
         // A mesh whose data went to the render world only cannot be asked: Bevy's own
         // specialisation still decides, and nothing is said.
@@ -208,16 +239,18 @@ fn report_missing_vertex_data(
             mesh.try_contains_attribute(Mesh::ATTRIBUTE_UV_0),
             mesh.try_contains_attribute(Mesh::ATTRIBUTE_TANGENT),
         ) else {
-            continue;
+            return false;
         };
         let problem = if !uvs {
             "its mesh has no UVs (Mesh::ATTRIBUTE_UV_0): its textures are not read"
         } else if material.normal_map_texture.is_some() && !tangents {
             "its mesh has no tangents: the normal map is not read (call Mesh::generate_tangents)"
         } else {
-            continue;
+            return false;
         };
-        warn!("RefractiveMaterial {} (entity {entity}): {problem}", handle.id());
-        warned.insert(entity);
-    }
+        if warned.insert(*entity, pair) != Some(pair) {
+            warn!("RefractiveMaterial {} (entity {entity}): {problem}", handle.id());
+        }
+        false
+    });
 }

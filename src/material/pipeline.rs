@@ -103,6 +103,8 @@ pub(crate) struct RefractiveMaterialUniform {
     /// before its first GGX filter pass, or your own), read at the level as wide as the lobe;
     /// 0 for the GGX chain.
     pub rough_box: f32,
+    /// A planar mirror's first row in the planar table (read by the planar variant only).
+    pub planar_first: u32,
     /// Per sample: `xyz` RGB weight, `w` index of refraction (the first
     /// [`RefractiveMaterialKey::samples`] are used).
     pub samples: [Vec4; MAX_SPECTRAL_SAMPLES],
@@ -136,6 +138,7 @@ impl RefractiveMaterial {
             roughness: o.roughness,
             ior: self.sanitized().0.ior,
             rough_box: if self.binding.reads_box_mips() { 1.0 } else { 0.0 },
+            planar_first: self.binding.planar.as_ref().map_or(0, |(_, first)| *first),
             samples,
         }
     }
@@ -183,6 +186,10 @@ pub struct RefractiveBindings {
     #[texture(19)]
     #[sampler(20)]
     normal_map_texture: Option<Handle<Image>>,
+    #[texture(21, dimension = "2d_array")]
+    planar_views: Option<Handle<Image>>,
+    #[storage(22, read_only)]
+    planar_table: Handle<ShaderBuffer>,
 }
 
 impl AsBindGroup for RefractiveMaterial {
@@ -220,6 +227,8 @@ impl AsBindGroup for RefractiveMaterial {
             base_color_texture: self.base_color_texture.clone(),
             roughness_texture: self.roughness_texture.clone(),
             normal_map_texture: self.normal_map_texture.clone(),
+            planar_views: b.planar.as_ref().map(|(image, _)| image.clone()),
+            planar_table: crate::planar::PLANAR_TABLE,
         }
         .unprepared_bind_group(layout, render_device, param, force_no_bindless)
     }
@@ -271,6 +280,8 @@ pub struct RefractiveMaterialKey {
     /// mesh's UVs (and the normal map without its tangents): Bevy's `VERTEX_UVS_A` and
     /// `VERTEX_TANGENTS` decide that in the shader.
     pub textures: TextureKey,
+    /// A planar mirror: the reflection seen by a camera with a planar view reads that view.
+    pub planar: bool,
 }
 
 /// Which textures a [`RefractiveMaterial`] reads (part of [`RefractiveMaterialKey`]).
@@ -333,6 +344,7 @@ impl From<&RefractiveMaterial> for RefractiveMaterialKey {
                 normal_map: material.normal_map_texture.is_some(),
                 flip_normal_map_y: material.normal_map_texture.is_some() && material.flip_normal_map_y,
             },
+            planar: material.binding.planar.is_some(),
         }
     }
 }
@@ -344,6 +356,7 @@ impl RefractiveMaterialKey {
             ShaderDefVal::UInt("PRISM_SAMPLES".into(), self.samples.max(1) as u32),
             ShaderDefVal::UInt("PRISM_FRESNEL".into(), self.fresnel as u32),
             ShaderDefVal::UInt("PRISM_MAX_SAMPLES".into(), MAX_SPECTRAL_SAMPLES as u32),
+            ShaderDefVal::UInt("PRISM_MAX_PLANAR_VIEWS".into(), crate::planar::MAX_PLANAR_VIEWS as u32),
         ];
         for (on, name) in [
             (self.mirror, "PRISM_MIRROR"),
@@ -356,6 +369,7 @@ impl RefractiveMaterialKey {
             (self.textures.roughness, "PRISM_ROUGHNESS_TEXTURE"),
             (self.textures.normal_map, "PRISM_NORMAL_MAP"),
             (self.textures.flip_normal_map_y, "PRISM_FLIP_NORMAL_MAP_Y"),
+            (self.planar, "PRISM_PLANAR"),
         ] {
             if on {
                 defs.push(name.into());

@@ -11,6 +11,7 @@
 #import bevy_prism::exit
 #import bevy_prism::neighbour
 #import bevy_prism::rough
+#import bevy_prism::planar
 #ifdef PRISM_ROUGH
 #import bevy_pbr::{
     clustered_forward as clustering,
@@ -52,6 +53,8 @@ struct RefractiveMaterial {
     roughness: f32,
     ior: f32,
     rough_box: f32,
+    // A planar mirror's first row in the planar table.
+    planar_first: u32,
     // Per wavelength sample: xyz = RGB weight, w = index of refraction.
     samples: array<vec4<f32>, #{PRISM_MAX_SAMPLES}>,
 }
@@ -81,6 +84,9 @@ struct RefractiveMaterial {
 @group(#{MATERIAL_BIND_GROUP}) @binding(18) var roughness_sampler: sampler;
 @group(#{MATERIAL_BIND_GROUP}) @binding(19) var normal_map_texture: texture_2d<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(20) var normal_map_sampler: sampler;
+// A planar mirror's views (one layer per camera) and the table that says which is whose.
+@group(#{MATERIAL_BIND_GROUP}) @binding(21) var planar_views: texture_2d_array<f32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(22) var<storage, read> planar_rows: array<planar::PlanarRow>;
 
 // This fragment's perceptual roughness: the material's times its roughness texture's green
 // channel (read by the rough variant only).
@@ -592,7 +598,49 @@ fn fragment(in: VertexOutput, @builtin(front_facing) front_facing: bool) -> @loc
     }
 #endif
 
-    let surface_light = radiance(position, surface_dir, carried(surface_weight), surface_f);
+    var surface_light = vec3(0.0);
+    var from_planar_view = false;
+#ifdef PRISM_PLANAR
+    // A planar mirror seen by a camera with a planar view: the reflection is what that view
+    // saw through this point (crate::planar). Rows match per view, so the loop is uniform
+    // over the draw.
+    if !inside {
+        // The mesh's own normal (a slab's edges and other face are not the mirror).
+        let geometric_normal = select(-incident, in.world_normal * inverseSqrt(len2), usable_normal);
+        var matched = -1;
+        var other = -1;
+        for (var i = 0u; i < #{PRISM_MAX_PLANAR_VIEWS}u; i++) {
+            let row = planar_rows[material.planar_first + i];
+            if planar::same_eye(row, view.world_position) {
+                let uv = planar::screen_uv(row, position);
+                if uv.z > 0.0 && planar::on_plane(row, position, geometric_normal) {
+                    surface_light = textureSampleLevel(planar_views, linear_sampler, uv.xy, u32(row.extent.z), 0.0).rgb;
+                    from_planar_view = true;
+                }
+                matched = i32(i);
+                break;
+            }
+            if other < 0 && row.eye.w > 0.5 {
+                other = i32(i);
+            }
+        }
+#ifndef PRISM_ENVIRONMENT
+        // Without a probe, what another view shows of this mirror (a probe's capture, a planar
+        // view deeper than MAX_PLANAR_DEPTH; a point outside its own view): the first view's
+        // texel at this point, clamped to its edge. Approximate, never black.
+        let pick = select(other, matched, matched >= 0);
+        if !from_planar_view && pick >= 0 {
+            let row = planar_rows[material.planar_first + u32(pick)];
+            let uv = clamp(planar::screen_uv(row, position).xy, vec2(0.0), row.extent.xy);
+            surface_light = textureSampleLevel(planar_views, linear_sampler, uv, u32(row.extent.z), 0.0).rgb;
+            from_planar_view = true;
+        }
+#endif
+    }
+#endif
+    if !from_planar_view {
+        surface_light = radiance(position, surface_dir, carried(surface_weight), surface_f);
+    }
     var color = tint * (surface_weight * surface_light + refracted);
 #ifdef PRISM_ROUGH
     // Single scattering keeps this share of what the rough surface reflects and transmits

@@ -12,7 +12,6 @@
 use core::any::TypeId;
 use core::f32::consts::FRAC_PI_2;
 
-use bevy::asset::RenderAssetUsages;
 use bevy::camera::visibility::{CascadesVisibleEntities, RenderLayers, VisibleEntities};
 use bevy::camera::{Exposure, Hdr, RenderTarget};
 use bevy::core_pipeline::Skybox;
@@ -21,9 +20,7 @@ use bevy::ecs::entity::EntityHashSet;
 use bevy::light::SimulationLightSystems;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
-use bevy::render::render_resource::{
-    Extent3d, TextureDimension, TextureUsages, TextureViewDescriptor, TextureViewDimension,
-};
+use bevy::render::render_resource::{TextureUsages, TextureViewDescriptor, TextureViewDimension};
 use bevy::render::renderer::RenderDevice;
 
 use super::{
@@ -79,17 +76,7 @@ pub(crate) fn validate(
 struct ProbeRejected;
 
 fn face_image(resolution: u32, layers: u32) -> Image {
-    let mut image = Image::new_uninit(
-        Extent3d { width: resolution, height: resolution, depth_or_array_layers: layers },
-        TextureDimension::D2,
-        cubemap::FORMAT,
-        RenderAssetUsages::default(),
-    );
-    image.texture_descriptor.usage = TextureUsages::TEXTURE_BINDING
-        | TextureUsages::COPY_SRC
-        | TextureUsages::COPY_DST
-        | TextureUsages::RENDER_ATTACHMENT;
-    image
+    cubemap::view_target(resolution, resolution, layers)
 }
 
 fn cube_image(resolution: u32) -> Image {
@@ -355,7 +342,7 @@ fn follow_probes(
     mut cameras: Query<FaceCameraItem, (With<ProbeFaceCamera>, Without<ProbeCapture>)>,
     scene_cameras: Query<
         (Entity, &Camera, Option<&Skybox>, Option<&Exposure>),
-        (With<Camera3d>, Without<ProbeFaceCamera>),
+        (With<Camera3d>, Without<ProbeFaceCamera>, Without<crate::planar::PlanarViewCamera>),
     >,
     clear_color: Res<ClearColor>,
 ) {
@@ -432,10 +419,15 @@ fn same_skybox(a: Option<&Skybox>, b: Option<&Skybox>) -> bool {
     }
 }
 
-/// Removes each probe's own entity and descendants from its own capture views.
+/// Removes each probe's own entity and descendants from its own capture views, and the objects
+/// that sample it ([`ProbeSampler`](super::ProbeSampler): a `UseProbe` elsewhere) whose bounds
+/// hold its centre, with their descendants: a probe never captures the inside of an object
+/// that samples it.
 fn exclude_probe_from_own_views(
     mut cameras: Query<(&ProbeFaceCamera, &Camera, &mut VisibleEntities)>,
     children: Query<&Children>,
+    users: Query<(Entity, &super::ProbeSampler, &GlobalTransform, &bevy::camera::primitives::Aabb)>,
+    probes: Query<&GlobalTransform, With<ReflectionProbe>>,
     mut hidden: Local<HashMap<Entity, EntityHashSet>>,
 ) {
     hidden.clear();
@@ -446,6 +438,16 @@ fn exclude_probe_from_own_views(
         let set = hidden.entry(face.probe).or_insert_with(|| {
             let mut set: EntityHashSet = children.iter_descendants(face.probe).collect();
             set.insert(face.probe);
+            let centre = probes.get(face.probe).map(|t| t.translation());
+            for (user, sampler, transform, aabb) in &users {
+                let Ok(centre) = centre else { break };
+                let local = transform.affine().inverse().transform_point3(centre);
+                let inside = (Vec3A::from(local) - aabb.center).abs().cmple(aabb.half_extents).all();
+                if sampler.probe == face.probe && inside {
+                    set.insert(user);
+                    set.extend(children.iter_descendants(user));
+                }
+            }
             set
         });
         // Meshes are listed under the visibility class of `Mesh3d` (Bevy's 3D mesh renderer

@@ -55,6 +55,7 @@ use bevy::transform::TransformSystems;
 pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
 pub use clustering::LightClustering;
+pub(crate) use update::CapturesOnly;
 pub use update::{
     CaptureBudget, DEMAND_GAIN, ProbeReady, ProbeSampler, ProbeSchedule, ProbeStats, ProbeUpdate,
     RecaptureProbes, WholeCubemapRead,

@@ -204,7 +204,9 @@ fn flat_mirror(r: &mut HeadlessRenderer) -> Entity {
     let plane = mesh(r, Plane3d::new(Vec3::Z, Vec2::splat(0.5)));
     let material = refractive(r, RefractiveMaterial::mirror());
     let probe = ReflectionProbe { resolution: 16, ..default() };
-    r.world_mut().spawn((plane, material, probe, Transform::IDENTITY)).id()
+    // On its cubemap: these tests are about which of its probe's faces render.
+    let cubemap = PlanarReflection { mode: PlanarMode::Cubemap, ..default() };
+    r.world_mut().spawn((plane, material, probe, cubemap, Transform::IDENTITY)).id()
 }
 
 /// One camera, one flat mirror facing it: the face behind the mirror is sampled by no pixel,
@@ -417,6 +419,7 @@ fn facing_perfect_mirrors_stay_bounded() {
                     plane,
                     material,
                     ReflectionProbe { resolution: 4, ..default() },
+                    PlanarReflection { mode: PlanarMode::Cubemap, ..default() },
                     Transform::from_xyz(x, 0.0, 0.0),
                 ))
                 .id(),

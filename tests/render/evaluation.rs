@@ -229,6 +229,16 @@ fn regression_glass_in_mirror() {
     assert_within_recorded_flip("glass_in_mirror");
 }
 
+#[test]
+fn regression_wall_mirror() {
+    assert_within_recorded_flip("wall_mirror");
+}
+
+#[test]
+fn regression_pond() {
+    assert_within_recorded_flip("pond");
+}
+
 /// Reflections of reflections build up one generation per frame: in the seed scene (mirrors
 /// and glass seeing each other) one captured frame leaves the other objects black in each
 /// reflection, four come closer to the path tracer. (Between the facing mirrors the lookup from

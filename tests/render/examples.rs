@@ -25,6 +25,9 @@ mod glass;
 #[path = "../../examples/mirror.rs"]
 mod mirror;
 #[allow(dead_code)]
+#[path = "../../examples/planar_mirror.rs"]
+mod planar_mirror;
+#[allow(dead_code)]
 #[path = "../../examples/probe_light.rs"]
 mod probe_light;
 #[allow(dead_code)]
@@ -43,8 +46,10 @@ fn run(name: &str, frames: u32, systems: impl FnOnce(&mut App)) -> (LinearImage,
     // The example's own camera (not a probe's capture camera) renders into the test's image.
     let main_view = r.main_view();
     let world = r.world_mut();
-    let cameras: Vec<Entity> =
-        world.query_filtered::<Entity, (With<Camera3d>, Without<ProbeFaceCamera>)>().iter(world).collect();
+    let cameras: Vec<Entity> = world
+        .query_filtered::<Entity, (With<Camera3d>, Without<ProbeFaceCamera>, Without<PlanarViewCamera>)>()
+        .iter(world)
+        .collect();
     assert_eq!(cameras.len(), 1, "{name}: {} cameras of its own", cameras.len());
     world.entity_mut(cameras[0]).insert(RenderTarget::Image(main_view.into()));
     r.step(frames);
@@ -124,6 +129,25 @@ fn assert_is_the_scene(
             assert!(speckles <= 1, "{name}: {speckles} speckles on the object at {centre}");
         }
     }
+}
+
+/// The wall mirror shows the scene in front of it: its middle is lit and varied (the floor, the
+/// box, the cylinder), not black or one colour, as a mirror that read no planar view would be.
+#[test]
+fn planar_mirror_example_shows_the_scene() {
+    let result = run("planar_mirror", 30, |app| {
+        app.add_systems(Startup, planar_mirror::setup).add_systems(Update, planar_mirror::swing);
+    });
+    assert_is_the_scene("planar_mirror", &result, 0);
+    let (image, _, camera) = &result;
+    let pixels = disc(camera, Vec3::new(0.0, 0.6, -1.2), 25.0);
+    let on: Vec<f32> = pixels.iter().map(|(x, y)| luminance(image.get(*x, *y).truncate())).collect();
+    let mean = on.iter().sum::<f32>() / on.len() as f32;
+    let spread = (on.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / on.len() as f32).sqrt();
+    assert!(
+        pixels.len() > 500 && mean > 0.05 && spread > 0.02,
+        "the mirror shows mean {mean}, spread {spread}"
+    );
 }
 
 #[test]

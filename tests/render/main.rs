@@ -17,6 +17,7 @@ mod light;
 mod lookup;
 mod memory;
 mod neighbour;
+mod planar;
 mod probe_capture;
 mod probe_lifecycle;
 mod refraction;

@@ -32,10 +32,10 @@ use bevy::render::erased_render_asset::ExtractedAssets as ExtractedMaterials;
 use bevy::render::render_asset::{ExtractedAssets, RenderAssets};
 use bevy::render::texture::GpuImage;
 use bevy::render::{Render, RenderApp, RenderSystems};
-use bevy_prism::ProbeFaceCamera;
 use bevy_prism::headless::{GpuObjectCounts, HeadlessRenderer, ResidentMemory};
 use bevy_prism::optics::DispersionSampling;
 use bevy_prism::prelude::*;
+use bevy_prism::{ProbeFaceCamera, ProbeStats};
 
 use crate::common::*;
 
@@ -227,6 +227,46 @@ fn probe_object_churn_returns_to_baseline() {
     let (growth, report) = growth(&samples, 1.0);
     assert!(r.exit_requested().is_none());
     assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
+    assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
+    assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects left behind");
+}
+
+/// 60 cycles of spawning a flat mirror (it gets a planar view at once) and despawning it leave
+/// planar views, images, materials and GPU images at their baseline, and resident memory flat.
+#[test]
+fn planar_mirror_churn_returns_to_baseline() {
+    let mut r = renderer();
+    spawn_box(&mut r, Vec3::new(0.3, 0.0, 1.0), 0.5, Vec3::X);
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+    let square = mesh(&mut r, Rectangle::new(3.0, 3.0));
+    let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+    let cycle = |r: &mut HeadlessRenderer, i: u32| {
+        let at = Transform::from_xyz(0.0, 0.0, -0.1 * (i % 3) as f32);
+        let e = r.world_mut().spawn((square.clone(), mirror.clone(), at)).id();
+        r.step(3);
+        assert_eq!(r.world().resource::<ProbeStats>().planar_views, 1, "cycle {i}");
+        r.world_mut().despawn(e);
+        r.step(2);
+    };
+    settle_shaders(&mut r, 20);
+    for i in 0..10 {
+        cycle(&mut r, i);
+    }
+    r.step(2);
+    let planar_views =
+        |r: &mut HeadlessRenderer| r.world_mut().query::<&PlanarViewCamera>().iter(r.world()).count();
+    let (gpu, before) = (GpuObjectCounts::of(&r), counts(&mut r));
+    assert_eq!(planar_views(&mut r), 0);
+    let mut samples = Vec::new();
+    for i in 0..60 {
+        cycle(&mut r, i);
+        samples.push(ResidentMemory::now());
+    }
+    r.step(2);
+    let (growth, report) = growth(&samples, 1.0);
+    assert!(r.exit_requested().is_none());
+    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
+    assert_eq!(planar_views(&mut r), 0, "planar views left behind");
     assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
     assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects left behind");
 }

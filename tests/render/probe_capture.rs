@@ -212,6 +212,8 @@ pub fn facing_mirrors(swap: bool) -> (bevy_prism::headless::HeadlessRenderer, [E
                 plane,
                 material,
                 ReflectionProbe { resolution: 32, ..default() },
+                // On their cubemaps: the bounce rule of probes is what these tests watch.
+                PlanarReflection { mode: PlanarMode::Cubemap, ..default() },
                 Transform::from_xyz(x, 0.0, 0.0),
             ))
             .id();

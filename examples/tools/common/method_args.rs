@@ -46,6 +46,13 @@ pub struct MethodArgs {
     /// views) or gpu (Bevy's own choice)
     #[arg(long, value_parser = ["cpu", "gpu"])]
     pub light_clustering: Option<String>,
+    /// Whether flat mirrors get planar views: auto (default: flat and slab mirrors), always
+    /// or cubemap (none)
+    #[arg(long, value_parser = ["auto", "always", "cubemap"])]
+    pub planar: Option<String>,
+    /// Planar view size over the camera's, in (0, 1] (default 1)
+    #[arg(long)]
+    pub planar_scale: Option<String>,
 }
 
 impl MethodArgs {
@@ -69,6 +76,8 @@ impl MethodArgs {
             ("--capture", self.capture.as_deref()),
             ("--neighbour", self.neighbour.as_deref()),
             ("--light-clustering", self.light_clustering.as_deref()),
+            ("--planar", self.planar.as_deref()),
+            ("--planar-scale", self.planar_scale.as_deref()),
         ];
         for (flag, value) in options {
             if let Some(value) = value {

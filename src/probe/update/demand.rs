@@ -175,7 +175,15 @@ pub(super) struct Sampler {
     /// The same merged into 24 normal bins, for views from other probes.
     pub coarse: Vec<Patch>,
     pub layers: RenderLayers,
+    /// Whether cameras read it from the probe (not for an object they see another way: a
+    /// planar mirror, [`CapturesOnly`]); captures always do.
+    pub cameras: bool,
 }
+
+/// On an object that cameras do not see through its probe (a planar mirror, which they see
+/// through its planar views): only other probes' captures ask for its probe's faces.
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub(crate) struct CapturesOnly;
 
 impl Sampler {
     pub fn new(
@@ -234,6 +242,7 @@ impl Sampler {
             patches,
             coarse,
             layers,
+            cameras: true,
         }
     }
 
@@ -410,7 +419,7 @@ pub(super) fn face_demand(
     let mut demand: HashMap<Entity, [f32; 6]> = HashMap::default();
     for s in samplers {
         let faces = demand.entry(s.probe).or_insert([0.0; 6]);
-        for camera in cameras {
+        for camera in cameras.iter().filter(|_| s.cameras) {
             if camera.sees(s.centre, s.radius) {
                 s.add_demand(camera.eye, probe_centre(s.probe), camera.area, 1.0, faces);
             }

@@ -38,6 +38,7 @@ use bevy::prelude::*;
 
 use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, ReflectionProbe, cubemap_bytes};
 pub use changes::RecaptureProbes;
+pub(crate) use demand::CapturesOnly;
 pub use demand::ProbeSampler;
 pub use schedule::DEMAND_GAIN;
 
@@ -183,6 +184,9 @@ pub struct ProbeStats {
     /// GPU memory of the probes' face images and cubemaps, in bytes (the capture views'
     /// depth and intermediate colour textures come on top; see the benchmark).
     pub texture_bytes: u64,
+    /// Planar views rendering this frame (one per camera that sees a planar mirror's front;
+    /// outside the [`CaptureBudget`]: a planar view shows its camera's frame).
+    pub planar_views: u32,
 }
 
 /// Says that every face of the probe `0`'s cubemap is read this frame, whatever the cameras
@@ -276,6 +280,7 @@ type SamplerItem<'a> = (
     &'a Mesh3d,
     Option<&'a RenderLayers>,
     &'a InheritedVisibility,
+    Has<demand::CapturesOnly>,
 );
 
 /// Decides which faces render this frame and turns their capture cameras on, the others off.
@@ -323,7 +328,7 @@ fn update_faces(
     let objects: Vec<demand::Sampler> = samplers
         .iter()
         .filter(|(s, ..)| places.contains_key(&s.probe))
-        .filter_map(|(s, t, aabb, mesh, layers, visibility)| {
+        .filter_map(|(s, t, aabb, mesh, layers, visibility, captures_only)| {
             sampled.insert(s.probe);
             if !visibility.get() {
                 return None;
@@ -335,7 +340,8 @@ fn update_faces(
             }
             // A mesh still loading counts as a sphere.
             let patches = mesh_patches.get(&mesh.id()).unwrap_or(&sphere);
-            Some(demand::Sampler::new(s, t, aabb, patches, layers.cloned().unwrap_or_default()))
+            let sampler = demand::Sampler::new(s, t, aabb, patches, layers.cloned().unwrap_or_default());
+            Some(demand::Sampler { cameras: !captures_only, ..sampler })
         })
         .collect();
     let demand = demand::face_demand(&cameras, &objects, &places);
