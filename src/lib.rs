@@ -102,7 +102,7 @@ pub use api::*;
 
 pub use light::{LightStats, environment_light};
 pub use material::{DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, check_cube_texture};
-pub use planar::MAX_PLANAR_VIEWS;
+pub use planar::{MAX_PLANAR_DEPTH, MAX_PLANAR_VIEWS};
 pub use probe::{ProbeSampler, ProbeSchedule, ProbeSky, ProbeStats, RecaptureProbes};
 pub use skybox::{ConversionReport, EquirectSkyboxCubemap, MAX_FACE_SIZE, equirect_to_cubemap};
 
