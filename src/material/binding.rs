@@ -181,15 +181,7 @@ pub(super) fn update_probe_table(
         buffer.set_data(table.rows.clone());
     }
     if table.rows.len() > old_rows.max(INITIAL_ROWS) {
-        // A bigger buffer is a new GPU buffer: the bind groups that hold the old one are
-        // rebuilt.
-        let users: Vec<_> =
-            materials.iter().filter(|(_, m)| m.binding.probe_slot.is_some()).map(|(id, _)| id).collect();
-        for id in users {
-            if let Some(material) = materials.get_mut(id) {
-                material.into_inner();
-            }
-        }
+        super::rebind(&mut materials, |m| m.binding.probe_slot.is_some());
     }
 }
 

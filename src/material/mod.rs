@@ -143,6 +143,17 @@ pub(crate) fn mesh_positions(mesh: &Mesh) -> Result<Option<Vec<Vec3>>, &'static 
 const MESH_IN_RENDER_WORLD_ONLY: &str =
     "its data is in the render world only (RenderAssetUsages::RENDER_WORLD; keep MAIN_WORLD too)";
 
+/// Marks the materials that `uses` picks as changed, so that Bevy prepares their bind groups
+/// again: a storage buffer they bind that outgrew its GPU buffer is a new GPU buffer.
+pub(crate) fn rebind(materials: &mut Assets<RefractiveMaterial>, uses: impl Fn(&RefractiveMaterial) -> bool) {
+    let users: Vec<_> = materials.iter().filter(|(_, m)| uses(m)).map(|(id, _)| id).collect();
+    for id in users {
+        if let Some(material) = materials.get_mut(id) {
+            material.into_inner();
+        }
+    }
+}
+
 /// Edited materials look different in captures: `OnChange` probes re-capture.
 fn recapture_on_material_edits(
     mut events: MessageReader<AssetEvent<RefractiveMaterial>>,

@@ -44,7 +44,7 @@ use bevy::shader::load_shader_library;
 use bevy::transform::TransformSystems;
 
 use crate::material::RefractiveMaterial;
-use crate::probe::{CAPTURE_ORDER, CapturesOnly, ProbeFaceCamera};
+use crate::probe::{CAPTURE_ORDER, CapturesOnly, ProbeFaceCamera, same_skybox};
 
 /// Planar views one mirror keeps at most (one per camera that sees it); further cameras see
 /// it with its cubemap.
@@ -324,7 +324,6 @@ pub(crate) struct PlanarSystems;
 #[derive(Resource, Default)]
 pub(crate) struct PlanarMirrors {
     mirrors: HashMap<Entity, Mirror>,
-    free: Vec<u32>,
     rows: Vec<PlanarRow>,
     /// Each mesh's plane, or how far off one it is (forgotten when the mesh changes).
     planes: HashMap<AssetId<Mesh>, Result<Vec<MeshPlane>, f32>>,
@@ -479,7 +478,9 @@ fn update_planar_views(
         }
     }
     // Which mirrors are planar: their world planes, bounds and view scales.
-    let mut live: Vec<(Entity, Vec<MeshPlane>, Affine3A, Option<Aabb>, f32)> = Vec::new();
+    // Per mirror: its faces in world space, transform, bounds, view scale, and how far from its
+    // plane a fragment may be and still read the view (a thousandth of the mirror's size).
+    let mut live: Vec<(Entity, Vec<MeshPlane>, Affine3A, Option<Aabb>, f32, f32)> = Vec::new();
     for (entity, transform, mesh, material, aabb, settings) in &mirrors {
         let Some(material) = materials.get(&material.0) else { continue };
         let mut settings = settings.copied().unwrap_or_default();
@@ -499,7 +500,10 @@ fn update_planar_views(
         match planar_plane(material, settings, state.planes.get(&mesh.id())) {
             Ok(planes) if transform.affine().is_finite() => {
                 let world = planes.iter().map(|p| p.to_world(transform)).collect();
-                live.push((entity, world, transform.affine(), aabb.copied(), settings.resolution_scale));
+                let affine = transform.affine();
+                let size =
+                    aabb.map_or(1.0, |a| (Mat3::from(affine.matrix3) * Vec3::from(a.half_extents)).length());
+                live.push((entity, world, affine, aabb.copied(), settings.resolution_scale, 1e-3 * size));
             }
             Ok(_) => {}
             Err(Some(why)) => {
@@ -520,7 +524,6 @@ fn update_planar_views(
             for view in &mirror.views {
                 commands.entity(view.view).try_despawn();
             }
-            state.free.push(mirror.slot);
             let first = mirror.slot as usize * MAX_PLANAR_VIEWS;
             for row in state.rows.iter_mut().skip(first).take(MAX_PLANAR_VIEWS) {
                 *row = PlanarRow::default();
@@ -529,9 +532,8 @@ fn update_planar_views(
     }
     for (entity, ..) in &live {
         if !state.mirrors.contains_key(entity) {
-            let next =
-                (0..).find(|s| !state.mirrors.values().any(|m| m.slot == *s) && !state.free.contains(s));
-            let slot = state.free.pop().or(next).unwrap_or(0);
+            // The lowest slot no mirror holds.
+            let slot = (0..).find(|s| !state.mirrors.values().any(|m| m.slot == *s)).unwrap_or(0);
             // Cameras see it through its planar views: its probe renders for other captures.
             commands.entity(*entity).insert(CapturesOnly);
             state.mirrors.insert(
@@ -576,7 +578,7 @@ fn update_planar_views(
         for i in from..to {
             let source = sources[i].clone();
             let frustum = source.projection.compute_frustum(&source.transform);
-            for (entity, planes, affine, aabb, scale) in &live {
+            for (entity, planes, affine, aabb, scale, tolerance) in &live {
                 if source.mirror == Some(*entity) {
                     continue;
                 }
@@ -599,12 +601,7 @@ fn update_planar_views(
                 else {
                     continue;
                 };
-                // Fragments this close to the plane read the view: a thousandth of the
-                // mirror's size.
-                let size_world =
-                    aabb.map_or(1.0, |a| (Mat3::from(affine.matrix3) * Vec3::from(a.half_extents)).length());
                 let plane_row = plane.normal.extend(-plane.normal.dot(plane.point));
-                let tolerance = 1e-3 * size_world;
                 let size = (source.size.as_vec2() * scale).round().as_uvec2().max(UVec2::ONE);
                 // The aspect Bevy gives the view from its image, set here so it stays unchanged.
                 projection.update(size.x as f32, size.y as f32);
@@ -647,7 +644,7 @@ fn update_planar_views(
                         ..source.clone()
                     });
                 }
-                list.push((source.clone(), transform, projection, size, plane_row, tolerance));
+                list.push((source.clone(), transform, projection, size, plane_row, *tolerance));
             }
         }
         from = to;
@@ -783,15 +780,7 @@ fn update_planar_views(
         buffer.set_data(rows);
     }
     if state.rows.len() > old_rows.max(INITIAL_MIRRORS * MAX_PLANAR_VIEWS) {
-        // A bigger buffer is a new GPU buffer: the bind groups that hold the old one are
-        // rebuilt.
-        let users: Vec<_> =
-            materials.iter().filter(|(_, m)| m.binding.planar.is_some()).map(|(id, _)| id).collect();
-        for id in users {
-            if let Some(material) = materials.get_mut(id) {
-                material.into_inner();
-            }
-        }
+        crate::material::rebind(&mut materials, |m| m.binding.planar.is_some());
     }
 }
 
@@ -816,14 +805,6 @@ fn plane_of(mesh: &Mesh) -> Result<Vec<MeshPlane>, f32> {
         None => (0..positions.len() / 3).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect(),
     };
     MeshPlane::of_mesh(&positions, triangles.into_iter())
-}
-
-fn same_skybox(a: Option<&Skybox>, b: Option<&Skybox>) -> bool {
-    match (a, b) {
-        (None, None) => true,
-        (Some(a), Some(b)) => a.image == b.image && a.brightness == b.brightness && a.rotation == b.rotation,
-        _ => false,
-    }
 }
 
 /// Whether two projections give the same matrix (setting an equal one would have Bevy

@@ -411,7 +411,8 @@ fn apply_to_view(
     }
 }
 
-fn same_skybox(a: Option<&Skybox>, b: Option<&Skybox>) -> bool {
+/// Whether two optional skyboxes draw the same sky (`Skybox` has no `PartialEq`).
+pub(crate) fn same_skybox(a: Option<&Skybox>, b: Option<&Skybox>) -> bool {
     match (a, b) {
         (None, None) => true,
         (Some(a), Some(b)) => a.image == b.image && a.brightness == b.brightness && a.rotation == b.rotation,

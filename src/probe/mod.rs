@@ -54,6 +54,7 @@ use bevy::transform::TransformSystems;
 
 pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
+pub(crate) use capture::same_skybox;
 pub use clustering::LightClustering;
 pub(crate) use update::CapturesOnly;
 pub use update::{

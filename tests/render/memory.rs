@@ -131,12 +131,13 @@ pub fn churn_cycle(
 }
 
 /// Counts a user would watch: capture cameras, image and material assets, GPU images.
-pub fn counts(r: &mut HeadlessRenderer) -> [usize; 4] {
+pub fn counts(r: &mut HeadlessRenderer) -> [usize; 5] {
     let views = r.world_mut().query::<&ProbeFaceCamera>().iter(r.world()).count();
+    let planar_views = r.world_mut().query::<&PlanarViewCamera>().iter(r.world()).count();
     let images = r.world().resource::<Assets<Image>>().len();
     let materials = r.world().resource::<Assets<RefractiveMaterial>>().len();
     let gpu_images = r.render_world().unwrap().resource::<RenderAssets<GpuImage>>().iter().count();
-    [views, images, materials, gpu_images]
+    [views, planar_views, images, materials, gpu_images]
 }
 
 /// A mirror sphere, a dispersive glass sphere (spectral, 3 samples) and an absorbing water
@@ -211,24 +212,7 @@ fn probe_object_churn_returns_to_baseline() {
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     let sphere = mesh(&mut r, sphere(0.5));
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
-    let cycle = |r: &mut HeadlessRenderer, i: u32| churn_cycle(r, &sphere, &mirror, i);
-    settle_shaders(&mut r, 20);
-    for i in 0..10 {
-        cycle(&mut r, i);
-    }
-    r.step(2);
-    let (gpu, before) = (GpuObjectCounts::of(&r), counts(&mut r));
-    let mut samples = Vec::new();
-    for i in 0..100 {
-        cycle(&mut r, i);
-        samples.push(ResidentMemory::now());
-    }
-    r.step(2);
-    let (growth, report) = growth(&samples, 1.0);
-    assert!(r.exit_requested().is_none());
-    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
-    assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
-    assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects left behind");
+    churn_returns_to_baseline(&mut r, 100, |r, i| churn_cycle(r, &sphere, &mirror, i));
 }
 
 /// 60 cycles of spawning a flat mirror (it gets a planar view at once) and despawning it leave
@@ -240,33 +224,40 @@ fn planar_mirror_churn_returns_to_baseline() {
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     let square = mesh(&mut r, Rectangle::new(3.0, 3.0));
     let mirror = refractive(&mut r, RefractiveMaterial::mirror());
-    let cycle = |r: &mut HeadlessRenderer, i: u32| {
+    churn_returns_to_baseline(&mut r, 60, |r, i| {
         let at = Transform::from_xyz(0.0, 0.0, -0.1 * (i % 3) as f32);
         let e = r.world_mut().spawn((square.clone(), mirror.clone(), at)).id();
         r.step(3);
         assert_eq!(r.world().resource::<ProbeStats>().planar_views, 1, "cycle {i}");
         r.world_mut().despawn(e);
         r.step(2);
-    };
-    settle_shaders(&mut r, 20);
+    });
+    assert_eq!(counts(&mut r)[1], 0, "planar views left behind");
+}
+
+/// Runs `cycle` 10 times to warm up, then `cycles` times: views (capture and planar), images,
+/// materials, GPU images and GPU objects end at the warmed-up baseline, and resident memory
+/// stays flat over the cycles.
+fn churn_returns_to_baseline(
+    r: &mut HeadlessRenderer,
+    cycles: u32,
+    mut cycle: impl FnMut(&mut HeadlessRenderer, u32),
+) {
+    settle_shaders(r, 20);
     for i in 0..10 {
-        cycle(&mut r, i);
+        cycle(r, i);
     }
     r.step(2);
-    let planar_views =
-        |r: &mut HeadlessRenderer| r.world_mut().query::<&PlanarViewCamera>().iter(r.world()).count();
-    let (gpu, before) = (GpuObjectCounts::of(&r), counts(&mut r));
-    assert_eq!(planar_views(&mut r), 0);
+    let (gpu, before) = (GpuObjectCounts::of(r), counts(r));
     let mut samples = Vec::new();
-    for i in 0..60 {
-        cycle(&mut r, i);
+    for i in 0..cycles {
+        cycle(r, i);
         samples.push(ResidentMemory::now());
     }
     r.step(2);
     let (growth, report) = growth(&samples, 1.0);
     assert!(r.exit_requested().is_none());
     assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
-    assert_eq!(planar_views(&mut r), 0, "planar views left behind");
-    assert_eq!(counts(&mut r), before, "views, images, materials or GPU images left behind");
-    assert_eq!(GpuObjectCounts::of(&r), gpu, "GPU objects left behind");
+    assert_eq!(counts(r), before, "views, images, materials or GPU images left behind");
+    assert_eq!(GpuObjectCounts::of(r), gpu, "GPU objects left behind");
 }
