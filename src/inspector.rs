@@ -7,7 +7,9 @@
 //! it chose), update mode, staleness, capture shadows and planes, and whether it lights
 //! `StandardMaterial`s ([`ProbeLight`], with the filter passes run); every [`RefractiveMaterial`]
 //! in use with its index of refraction, Abbe number,
-//! dispersion sampling, Fresnel model, reflectance, tint and base colour. Values are written
+//! dispersion sampling, Fresnel model, reflectance, tint and base colour; with the `gizmos`
+//! feature and [`PrismGizmoPlugin`](crate::gizmos::PrismGizmoPlugin), a toggle for every
+//! probe's gizmo. Values are written
 //! back only when they change, so an idle inspector costs no material or probe rebuilds.
 //!
 //! ```no_run
@@ -58,10 +60,21 @@ fn inspector_window(
     light_stats: Res<LightStats>,
     mut budget: ResMut<CaptureBudget>,
     diagnostics: Res<DiagnosticsStore>,
+    #[cfg(feature = "gizmos")] mut gizmos: Option<ResMut<bevy::gizmos::config::GizmoConfigStore>>,
 ) {
     // No primary context (no window yet, or a headless app): nothing to draw.
     let Ok(ctx) = contexts.ctx_mut() else { return };
     egui::Window::new("bevy_prism").default_width(320.0).show(ctx, |ui| {
+        // With `PrismGizmoPlugin`: every probe's gizmo on or off.
+        #[cfg(feature = "gizmos")]
+        if let Some((_, group)) =
+            gizmos.as_mut().and_then(|g| g.get_config_mut::<crate::gizmos::ProbeGizmoConfigGroup>())
+        {
+            let mut all = group.draw_all;
+            if ui.checkbox(&mut all, "probe gizmos").changed() {
+                group.draw_all = all;
+            }
+        }
         egui::ScrollArea::vertical().max_height(640.0).show(ui, |ui| {
             let toggled = inspector_contents(
                 ui,

@@ -68,8 +68,11 @@
 //!
 //! ## Features
 //! - `ktx2` (default): Bevy's KTX2 loader, to load baked probes ([`BakedCubemap`]);
+//! - `gltf` (default): glTF glass and mirrors load as [`RefractiveMaterial`]s ([`GltfMaterials`]);
 //! - `exr`, `hdr`: Bevy's EXR and Radiance HDR loaders, for [`EquirectSkybox`] files;
 //! - `inspector`: a live egui panel for probes and materials;
+//! - `gizmos`: [`PrismGizmoPlugin`](gizmos::PrismGizmoPlugin), Bevy gizmos of probes, their
+//!   faces, links and light volumes;
 //! - `headless`: a windowless render harness with GPU readback (the tests and tools use it);
 //! - `eval` (implies `headless`): the measuring instrument against a Mitsuba 3 path tracer:
 //!   scene files both render, image metrics (PSNR, SSIM, FLIP) and frame timings.
@@ -84,6 +87,10 @@ mod bake;
 pub mod cubemap;
 #[cfg(feature = "eval")]
 pub mod eval;
+#[cfg(feature = "gizmos")]
+pub mod gizmos;
+#[cfg(feature = "gltf")]
+mod gltf;
 #[cfg(feature = "headless")]
 pub mod headless;
 #[cfg(feature = "inspector")]
@@ -100,6 +107,8 @@ use bevy::prelude::*;
 
 pub use api::*;
 
+#[cfg(feature = "gltf")]
+pub use gltf::{gltf_dispersion, refractive_from_gltf};
 pub use light::{LightStats, environment_light};
 pub use material::{DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, check_cube_texture};
 pub use planar::{MAX_PLANAR_DEPTH, MAX_PLANAR_VIEWS};
@@ -109,8 +118,12 @@ pub use skybox::{ConversionReport, EquirectSkyboxCubemap, MAX_FACE_SIZE, equirec
 /// What the prelude holds, listed once: the root re-exports it too.
 mod api {
     pub use crate::bake::{BakeProbe, ProbeBaked};
+    #[cfg(feature = "gizmos")]
+    pub use crate::gizmos::{PrismGizmoPlugin, ProbeGizmoConfigGroup, ShowProbeGizmo};
+    #[cfg(feature = "gltf")]
+    pub use crate::gltf::GltfMaterials;
     pub use crate::light::{LightVolume, ProbeLight};
-    pub use crate::material::{CaptureShading, RefractiveMaterial, UseProbe};
+    pub use crate::material::{AutoProbe, AutoProbes, CaptureShading, RefractiveMaterial, UseProbe};
     pub use crate::optics::{CubeLookup, DispersionSampling, ExitSurface, FresnelModel};
     pub use crate::planar::{PlanarMode, PlanarReflection, PlanarViewCamera};
     pub use crate::probe::{
@@ -149,9 +162,12 @@ pub struct ReadmeDoctests;
 /// # use bevy::prelude::*;
 /// # use bevy_prism::prelude::*;
 /// App::new()
-///     .add_plugins((DefaultPlugins, PrismPlugin { light_clustering: LightClustering::Gpu }))
+///     .add_plugins((DefaultPlugins, PrismPlugin { light_clustering: LightClustering::Gpu, ..default() }))
 ///     .run();
 /// ```
+///
+/// Objects without a probe get one ([`AutoProbes`], a resource); glTF glass (and, if asked,
+/// mirrors) load as [`RefractiveMaterial`]s (`gltf`).
 #[derive(Clone, Debug, Default)]
 pub struct PrismPlugin {
     /// How Bevy clusters lights, for every view of the app. This changes Bevy's own
@@ -159,6 +175,10 @@ pub struct PrismPlugin {
     /// GPU light clustering off, because it runs five passes in every camera view and each probe
     /// adds six views.
     pub light_clustering: LightClustering,
+    /// Which glTF materials load as [`RefractiveMaterial`]s (the `gltf` feature): the loader
+    /// reads this, so it is a plugin setting rather than a resource.
+    #[cfg(feature = "gltf")]
+    pub gltf: GltfMaterials,
 }
 
 impl Plugin for PrismPlugin {
@@ -171,5 +191,7 @@ impl Plugin for PrismPlugin {
             skybox::SkyboxPlugin,
         ));
         planar::plugin(app);
+        #[cfg(feature = "gltf")]
+        gltf::plugin(app, self.gltf);
     }
 }

@@ -48,10 +48,12 @@ pub struct BakeProbe {
     pub path: PathBuf,
 }
 
-/// Sent when a [`BakeProbe`] finished: the file written, or why not.
-#[derive(Message, Clone, Debug, PartialEq)]
+/// Sent when a [`BakeProbe`] finished: the file written, or why not; as a message, and as an
+/// entity event to observers of the probe.
+#[derive(Message, EntityEvent, Clone, Debug, PartialEq)]
 pub struct ProbeBaked {
     /// The probe entity.
+    #[event_target]
     pub probe: Entity,
     /// The file.
     pub path: PathBuf,
@@ -173,7 +175,11 @@ fn finish_bake(
     if let Ok(mut probe) = commands.get_entity(job.probe) {
         probe.try_remove::<(BakeProbe, Baking)>();
     }
-    baked.write(ProbeBaked { probe: job.probe, path: job.path.clone(), result });
+    let event = ProbeBaked { probe: job.probe, path: job.path.clone(), result };
+    baked.write(event.clone());
+    if commands.get_entity(job.probe).is_ok() {
+        commands.trigger(event);
+    }
 }
 
 /// Decodes a KTX2 file's bytes with Bevy's loader (what the asset server does with a `.ktx2`

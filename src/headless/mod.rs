@@ -140,16 +140,28 @@ impl HeadlessRenderer {
     /// Like [`new`](Self::new), calling `setup` (to add plugins or resources) before the app is
     /// finished.
     pub fn with_setup(width: u32, height: u32, setup: impl FnOnce(&mut App)) -> Self {
-        Self::build(width, height, None, setup)
+        Self::build(width, height, None, PrismPlugin::default(), setup)
+    }
+
+    /// Like [`new`](Self::new), with `plugin` instead of the default [`PrismPlugin`] (settings
+    /// the glTF loader reads, say).
+    pub fn with_plugin(width: u32, height: u32, plugin: PrismPlugin) -> Self {
+        Self::build(width, height, None, plugin, |_| {})
     }
 
     /// Like [`new`](Self::new), with the asset server reading from `folder` instead of Bevy's
     /// default (`assets/` beside the executable, or under `CARGO_MANIFEST_DIR` with cargo).
     pub fn with_asset_folder(width: u32, height: u32, folder: &Path) -> Self {
-        Self::build(width, height, Some(folder), |_| {})
+        Self::build(width, height, Some(folder), PrismPlugin::default(), |_| {})
     }
 
-    fn build(width: u32, height: u32, assets: Option<&Path>, setup: impl FnOnce(&mut App)) -> Self {
+    fn build(
+        width: u32,
+        height: u32,
+        assets: Option<&Path>,
+        plugin: PrismPlugin,
+        setup: impl FnOnce(&mut App),
+    ) -> Self {
         let turn = AdapterTurn::take();
         let mut app = App::new();
         let mut plugins = DefaultPlugins
@@ -170,7 +182,7 @@ impl HeadlessRenderer {
                 ..default()
             });
         }
-        app.add_plugins((plugins, PrismPlugin::default()))
+        app.add_plugins((plugins, plugin))
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));
         setup(&mut app);
         while app.plugins_state() == PluginsState::Adding {

@@ -18,6 +18,7 @@ use bevy::prelude::*;
 use bevy::render::render_resource::ShaderType;
 use bevy::render::storage::ShaderBuffer;
 
+use super::auto_probe::{AutoProbe, AutoProbed};
 use super::environment::CubemapCheck;
 use super::{MaterialBinding, RefractiveMaterial, UseProbe};
 use crate::light::{GgxChain, RoughReaders};
@@ -131,9 +132,16 @@ pub(super) fn plugin(app: &mut App) {
 /// Keeps the probe table's rows in step with the probes.
 pub(super) fn update_probe_table(
     probes: Query<
-        (Entity, &GlobalTransform, &ProbeSky, Option<&MeshMaterial3d<RefractiveMaterial>>),
+        (
+            Entity,
+            &GlobalTransform,
+            &ProbeSky,
+            Option<&MeshMaterial3d<RefractiveMaterial>>,
+            Option<&AutoProbe>,
+        ),
         With<ProbeCubemap>,
     >,
+    objects: Query<(&GlobalTransform, &MeshMaterial3d<RefractiveMaterial>)>,
     mut table: ResMut<ProbeTable>,
     mut buffers: ResMut<Assets<ShaderBuffer>>,
     mut materials: ResMut<Assets<RefractiveMaterial>>,
@@ -152,21 +160,30 @@ pub(super) fn update_probe_table(
     let old_rows = table.rows.len();
     table.objects.clear();
     table.skyboxes.clear();
-    for (probe, transform, sky, material) in &probes {
+    for (probe, probe_transform, sky, material, auto) in &probes {
+        // The object at an automatic probe is the one object it was made for.
+        let (transform, material) = match (material, auto.map(|a| a.objects())) {
+            (None, Some(&[object])) => match objects.get(object) {
+                Ok((t, m)) => (t, Some(m)),
+                Err(_) => (probe_transform, None),
+            },
+            _ => (probe_transform, material),
+        };
         let slot = table.slot(probe) as usize;
         if slot >= table.rows.len() {
             let rows = (slot + 1).next_power_of_two().max(INITIAL_ROWS);
             table.rows.resize(rows, ProbeRow::default());
         }
         let skybox = skies.usable(probe, &sky.skybox);
-        let mut row = ProbeRow::new(transform.translation(), sky, skybox.is_some());
+        let centre = probe_transform.translation();
+        let mut row = ProbeRow::new(centre, sky, skybox.is_some());
         table.skyboxes.extend(skybox.map(|s| (probe, s)));
         if let Some(material) = material.and_then(|m| materials.get(&m.0)) {
             row = row.with_object(transform, material);
             if let shape @ (ExitSurface::Sphere { .. } | ExitSurface::Box { .. }) = material.binding.exit {
                 // `with_object` just wrote the object's reflectance.
                 let glass = row.object_optics.y < 1.0;
-                table.objects.insert(probe, (shape, transform.translation(), glass));
+                table.objects.insert(probe, (shape, centre, glass));
             }
         }
         if table.rows[slot] != row {
@@ -200,16 +217,20 @@ fn settings(m: &RefractiveMaterial) -> RefractiveMaterial {
 pub(super) struct ResolvedExits(HashMap<AssetId<Mesh>, ExitSurface>);
 
 /// The probe an entity's material samples: the one [`UseProbe`] names, or the entity's own or
-/// its nearest ancestor's.
+/// its nearest ancestor's, or else its automatic one.
 fn probe_of(
     entity: Entity,
     use_probe: Option<&UseProbe>,
+    auto: Option<&AutoProbed>,
     parents: &Query<&ChildOf>,
     is_probe: impl Fn(Entity) -> bool,
 ) -> Option<Entity> {
     match use_probe {
         Some(UseProbe(p)) => Some(*p),
-        None => core::iter::once(entity).chain(parents.iter_ancestors(entity)).find(|e| is_probe(*e)),
+        None => core::iter::once(entity)
+            .chain(parents.iter_ancestors(entity))
+            .find(|e| is_probe(*e))
+            .or(auto.map(|a| a.0)),
     }
 }
 
@@ -233,7 +254,13 @@ fn nearest_neighbour(table: &ProbeTable, probe: Entity, mirror: bool) -> Option<
 pub(super) fn tag_samplers(
     mut commands: Commands,
     objects: Query<
-        (Entity, &MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&ProbeSampler>),
+        (
+            Entity,
+            &MeshMaterial3d<RefractiveMaterial>,
+            Option<&UseProbe>,
+            Option<&AutoProbed>,
+            Option<&ProbeSampler>,
+        ),
         Without<super::capture_twins::CaptureTwin>,
     >,
     probes: Query<(Entity, Has<RoughReaders>), With<ReflectionProbe>>,
@@ -242,10 +269,10 @@ pub(super) fn tag_samplers(
     mut rough: Local<HashSet<Entity>>,
 ) {
     rough.clear();
-    for (entity, handle, use_probe, sampler) in &objects {
+    for (entity, handle, use_probe, auto, sampler) in &objects {
         let Some(material) = materials.get(&handle.0) else { continue };
-        let probe =
-            probe_of(entity, use_probe, &parents, |e| probes.contains(e)).filter(|p| probes.contains(*p));
+        let probe = probe_of(entity, use_probe, auto, &parents, |e| probes.contains(e))
+            .filter(|p| probes.contains(*p));
         if let Some(p) = probe
             && material.is_rough()
         {
@@ -283,7 +310,13 @@ pub(super) fn tag_samplers(
 #[allow(clippy::too_many_arguments)]
 pub(super) fn bind_materials(
     mut objects: Query<
-        (Entity, &mut MeshMaterial3d<RefractiveMaterial>, Option<&UseProbe>, Option<&Mesh3d>),
+        (
+            Entity,
+            &mut MeshMaterial3d<RefractiveMaterial>,
+            Option<&UseProbe>,
+            Option<&AutoProbed>,
+            Option<&Mesh3d>,
+        ),
         Without<super::capture_twins::CaptureTwin>,
     >,
     probes: Query<(&ProbeCubemap, Option<&GgxChain>), With<ProbeSky>>,
@@ -333,9 +366,9 @@ pub(super) fn bind_materials(
     }
     // Material asset -> the binding of the first entity that uses it this frame.
     let mut bound: HashMap<AssetId<RefractiveMaterial>, MaterialBinding> = HashMap::default();
-    for (entity, mut handle, use_probe, mesh) in &mut objects {
+    for (entity, mut handle, use_probe, auto, mesh) in &mut objects {
         let Some(material) = materials.get(&handle.0) else { continue };
-        let probe_entity = probe_of(entity, use_probe, &parents, |e| probes.contains(e));
+        let probe_entity = probe_of(entity, use_probe, auto, &parents, |e| probes.contains(e));
         if let Some(&UseProbe(p)) = use_probe
             && !reflection_probes.contains(p)
             && not_probes.insert((entity, p))

@@ -70,6 +70,7 @@ use bevy::prelude::*;
 use crate::probe::ProbeSystems;
 
 mod asset;
+mod auto_probe;
 mod binding;
 mod capture_twins;
 mod environment;
@@ -79,6 +80,8 @@ mod pipeline;
 pub use asset::{
     DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, MaterialBinding, RefractiveMaterial, UseProbe,
 };
+pub(crate) use auto_probe::ShareAutoProbe;
+pub use auto_probe::{AutoProbe, AutoProbes};
 pub use capture_twins::CAPTURE_MIRROR_SEARCH;
 pub use capture_twins::CaptureShading;
 pub(crate) use capture_twins::CaptureTwin;
@@ -94,7 +97,13 @@ impl Plugin for RefractiveMaterialPlugin {
         app.add_plugins(MaterialPlugin::<RefractiveMaterial>::default())
             .register_type::<RefractiveMaterial>()
             .register_type::<UseProbe>()
-            .add_plugins((binding::plugin, exit_maps::plugin, capture_twins::plugin, environment::plugin))
+            .add_plugins((
+                binding::plugin,
+                exit_maps::plugin,
+                capture_twins::plugin,
+                environment::plugin,
+                auto_probe::plugin,
+            ))
             .add_systems(
                 PostUpdate,
                 (
@@ -114,6 +123,12 @@ impl Plugin for RefractiveMaterialPlugin {
                         .before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
                     capture_twins::swap_twins_into_captures.after(ProbeSystems::ExcludeSelf),
                     binding::tag_samplers.after(ProbeSystems::Capture).before(ProbeSystems::Update),
+                    // After bounds and planar mirrors are known, before probes get their captures.
+                    auto_probe::assign_auto_probes
+                        .after(bevy::transform::TransformSystems::Propagate)
+                        .after(bevy::camera::visibility::VisibilitySystems::CalculateBounds)
+                        .after(crate::planar::PlanarSystems)
+                        .before(ProbeSystems::Capture),
                 ),
             );
     }

@@ -363,6 +363,11 @@ impl PlanarMirrors {
     pub(crate) fn binding(&self, mirror: Entity) -> Option<(Handle<Image>, u32)> {
         self.mirrors.get(&mirror).map(|m| (m.array.clone(), m.slot * MAX_PLANAR_VIEWS as u32))
     }
+
+    /// Whether `entity` is a planar mirror (it reads planar views where cameras see it).
+    pub(crate) fn is_planar(&self, entity: Entity) -> bool {
+        self.mirrors.contains_key(&entity)
+    }
 }
 
 fn view_image(size: UVec3) -> Image {

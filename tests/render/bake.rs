@@ -103,10 +103,16 @@ fn baked_cubemap_round_trips() {
     let mut r = renderer_in(&dir);
     six_boxes(&mut r);
     let probe = spawn_mirror(&mut r, BakeProbe { path: file.clone() });
+    let observed = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = observed.clone();
+    r.world_mut()
+        .entity_mut(probe)
+        .observe(move |baked: On<ProbeBaked>| seen.lock().unwrap().push(baked.clone()));
     spawn_camera(&mut r, EYE, Vec3::ZERO);
     let reports = bake_reports(&mut r);
     assert_eq!(reports.len(), 1, "one ProbeBaked message: {reports:?}");
     assert_eq!(reports[0], ProbeBaked { probe, path: file.clone(), result: Ok(32) });
+    assert_eq!(*observed.lock().unwrap(), reports, "the entity event reaches the probe's observer");
     assert!(r.world().get::<BakeProbe>(probe).is_none(), "BakeProbe stays after the bake");
 
     let bytes = std::fs::read(&file).unwrap();

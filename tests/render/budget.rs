@@ -172,6 +172,13 @@ fn once_is_ready_after_its_bounces_and_then_frozen() {
             Transform::IDENTITY,
         ))
         .id();
+    // The entity event reaches an observer of the probe, beside the message.
+    let observed = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let seen = observed.clone();
+    r.world_mut().entity_mut(probe).observe(move |ready: On<ProbeReady>| {
+        assert_eq!(ready.probe, ready.event_target());
+        seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    });
     let mut cursor = r.world().resource::<Messages<ProbeReady>>().get_cursor();
     let mut ready_at = None;
     let mut first_capture = None;
@@ -185,6 +192,7 @@ fn once_is_ready_after_its_bounces_and_then_frozen() {
             assert_eq!(m.probe, probe);
             assert!(ready_at.is_none(), "ProbeReady comes once");
             ready_at = Some(frame);
+            assert_eq!(observed.load(std::sync::atomic::Ordering::Relaxed), 1, "observed with the message");
         }
     }
     let first = first_capture.expect("the probe captured");

@@ -22,6 +22,10 @@ mod bake;
 #[path = "../../examples/glass.rs"]
 mod glass;
 #[allow(dead_code)]
+#[cfg(feature = "gltf")]
+#[path = "../../examples/glass_scene.rs"]
+mod glass_scene;
+#[allow(dead_code)]
 #[path = "../../examples/mirror.rs"]
 mod mirror;
 #[allow(dead_code)]
@@ -40,7 +44,18 @@ const HEIGHT: u32 = 180;
 /// Runs an example's systems for `frames` frames and returns the image with its probe
 /// objects' centres (world positions).
 fn run(name: &str, frames: u32, systems: impl FnOnce(&mut App)) -> (LinearImage, Vec<Vec3>, Transform) {
-    let mut r = HeadlessRenderer::new(WIDTH, HEIGHT);
+    run_with(name, frames, PrismPlugin::default(), systems)
+}
+
+/// [`run`] with the example's own plugin settings. The probe objects are those with a probe of
+/// their own and those of every automatic probe.
+fn run_with(
+    name: &str,
+    frames: u32,
+    plugin: PrismPlugin,
+    systems: impl FnOnce(&mut App),
+) -> (LinearImage, Vec<Vec3>, Transform) {
+    let mut r = HeadlessRenderer::with_plugin(WIDTH, HEIGHT, plugin);
     systems(r.app_mut());
     r.step(1);
     // The example's own camera (not a probe's capture camera) renders into the test's image.
@@ -55,11 +70,15 @@ fn run(name: &str, frames: u32, systems: impl FnOnce(&mut App)) -> (LinearImage,
     r.step(frames);
     let world = r.world_mut();
     let camera = *world.get::<Transform>(cameras[0]).unwrap();
-    let objects: Vec<Vec3> = world
+    let mut objects: Vec<Vec3> = world
         .query_filtered::<&GlobalTransform, (With<ReflectionProbe>, With<Mesh3d>)>()
         .iter(world)
         .map(|t| t.translation())
         .collect();
+    let automatic: Vec<Entity> =
+        world.query::<&AutoProbe>().iter(world).flat_map(|a| a.objects().to_vec()).collect();
+    objects
+        .extend(automatic.iter().filter_map(|e| world.get::<GlobalTransform>(*e)).map(|t| t.translation()));
     let image = r.read_main_view().unwrap();
     dump(&format!("example_{name}"), &image);
     (image, objects, camera)
@@ -148,6 +167,17 @@ fn planar_mirror_example_shows_the_scene() {
         pixels.len() > 500 && mean > 0.05 && spread > 0.02,
         "the mirror shows mean {mean}, spread {spread}"
     );
+}
+
+/// The Blender scene, loaded with no other code: its glass and chrome balls become refractive
+/// and mirror materials with automatic probes, and both show the scene (not black, not plain).
+#[cfg(feature = "gltf")]
+#[test]
+fn glass_scene_example_shows_the_scene() {
+    let result = run_with("glass_scene", 40, glass_scene::plugin(), |app| {
+        app.add_systems(Startup, glass_scene::setup).add_systems(Update, glass_scene::orbit);
+    });
+    assert_is_the_scene("glass_scene", &result, 2);
 }
 
 #[test]

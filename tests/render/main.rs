@@ -27,4 +27,6 @@ mod skybox;
 #[cfg(feature = "eval")]
 mod speckles;
 mod stability;
+#[cfg(feature = "gltf")]
+mod tagging;
 mod textures;

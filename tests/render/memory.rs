@@ -235,6 +235,43 @@ fn planar_mirror_churn_returns_to_baseline() {
     assert_eq!(counts(&mut r)[1], 0, "planar views left behind");
 }
 
+/// 100 cycles of spawning a glTF scene with a glass sphere (it loads as a `RefractiveMaterial`
+/// and gets an automatic probe), letting it render and despawning it leave views, images,
+/// materials, GPU images and GPU objects at their baseline, and resident memory flat.
+#[cfg(feature = "gltf")]
+#[test]
+fn gltf_scene_with_automatic_probes_churn_returns_to_baseline() {
+    use crate::tagging::{glb, gltf_folder, spawn_gltf};
+    // Smooth, as Blender exports a plain glass (glTF's default roughness is 1: see
+    // `probe_light_filtering_keeps_memory_flat` for what rough materials' filtering does).
+    let glass = r#"{"pbrMetallicRoughness":{"roughnessFactor":0.0,"metallicFactor":0.0},
+        "extensions":{"KHR_materials_transmission":{"transmissionFactor":1.0}}}"#;
+    let file = glb(&Sphere::new(0.5).mesh().uv(16, 8), glass, &["KHR_materials_transmission"]);
+    let dir = gltf_folder("churn", &[("glass.glb", file)]);
+    let mut r = HeadlessRenderer::with_asset_folder(VIEW, VIEW, &dir);
+    r.world_mut().insert_resource(AutoProbes { resolution: AutoResolution { min: 4, max: 4 }, ..default() });
+    spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, Vec3::X);
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+    // Kept loaded: the cycles churn instances, not the file.
+    let _scene = r
+        .world()
+        .resource::<AssetServer>()
+        .load::<bevy::world_serialization::WorldAsset>(GltfAssetLabel::Scene(0).from_asset("glass.glb"));
+    churn_returns_to_baseline(&mut r, 100, |r, i| {
+        let root = spawn_gltf(r, "glass.glb", Transform::from_xyz(0.0, 0.0, (i % 3) as f32 * 0.1));
+        let mut frames = 0;
+        while r.world_mut().query::<&AutoProbe>().iter(r.world()).count() == 0 {
+            r.step(1);
+            frames += 1;
+            assert!(frames < 300, "cycle {i}: the scene never got its probe");
+        }
+        r.step(2);
+        r.world_mut().entity_mut(root).despawn();
+        r.step(2);
+        assert_eq!(r.world_mut().query::<&AutoProbe>().iter(r.world()).count(), 0, "cycle {i}");
+    });
+}
+
 /// Runs `cycle` 10 times to warm up, then `cycles` times: views (capture and planar), images,
 /// materials, GPU images and GPU objects end at the warmed-up baseline, and resident memory
 /// stays flat over the cycles.
@@ -257,7 +294,34 @@ fn churn_returns_to_baseline(
     r.step(2);
     let (growth, report) = growth(&samples, 1.0);
     assert!(r.exit_requested().is_none());
-    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
     assert_eq!(counts(r), before, "views, images, materials or GPU images left behind");
     assert_eq!(GpuObjectCounts::of(r), gpu, "GPU objects left behind");
+    assert!(growth <= MAX_GROWTH, "resident memory grows per cycle: {report}");
+}
+
+/// A probe light whose cubemap changes every frame (a box moving beside it) is filtered every
+/// frame; over 100 frames, counts and GPU objects stay at baseline and resident memory should
+/// stay flat. It does not on llvmpipe: 29.9 kB per filter pass (2026-12-22), the same for a
+/// rough material's GGX chain and for probe-light churn, and nothing without the filter pass
+/// (bisected by skipping `GeneratedEnvironmentMapLight`): Bevy 0.19.1's filter makes a fresh
+/// uniform buffer, storage views and a dozen 1×1×6 placeholder textures per pass. Ignored until
+/// fixed (see docs/limitations.md); run it with `--ignored`.
+#[test]
+#[ignore = "known: Bevy's environment-map filter pass grows resident memory on llvmpipe (29.9 kB per pass)"]
+fn probe_light_filtering_keeps_memory_flat() {
+    let mut r = renderer();
+    let moving = spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, Vec3::X);
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
+    let ball = mesh(&mut r, sphere(0.5));
+    let metal = StandardMaterial { metallic: 1.0, perceptual_roughness: 0.3, ..default() };
+    let metal = r.world_mut().resource_mut::<Assets<StandardMaterial>>().add(metal);
+    let probe = ReflectionProbe { resolution: 4, ..default() };
+    r.world_mut().spawn((ball, MeshMaterial3d(metal), probe, ProbeLight::default(), Transform::IDENTITY));
+    let before = r.world().resource::<bevy_prism::LightStats>().filtered;
+    churn_returns_to_baseline(&mut r, 100, |r, i| {
+        r.world_mut().get_mut::<Transform>(moving).unwrap().translation.y = (i % 7) as f32 * 0.1;
+        r.step(1);
+    });
+    let passes = r.world().resource::<bevy_prism::LightStats>().filtered - before;
+    assert!(passes >= 100, "filtered {passes} times");
 }

@@ -112,10 +112,12 @@ impl Default for CaptureBudget {
     }
 }
 
-/// Sent when a [`ProbeUpdate::Once`] probe has converged and frozen.
-#[derive(Message, Clone, Copy, Debug, PartialEq, Eq)]
+/// Sent when a [`ProbeUpdate::Once`] probe has converged and frozen: as a message, and as an
+/// entity event to observers of the probe (`commands.entity(probe).observe(|ready: On<ProbeReady>| ..)`).
+#[derive(Message, EntityEvent, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ProbeReady {
     /// The probe entity.
+    #[event_target]
     pub probe: Entity,
 }
 
@@ -286,6 +288,7 @@ type SamplerItem<'a> = (
 /// Decides which faces render this frame and turns their capture cameras on, the others off.
 #[allow(clippy::too_many_arguments)]
 fn update_faces(
+    mut commands: Commands,
     mut probes: Query<ProbeItem, Without<ProbeFaceCamera>>,
     baked: Query<&super::BakedState>,
     mut face_cameras: Query<(&mut Camera, &RenderLayers), With<ProbeFaceCamera>>,
@@ -480,6 +483,7 @@ fn update_faces(
         {
             state.ready = true;
             ready.write(ProbeReady { probe: entity });
+            commands.trigger(ProbeReady { probe: entity });
         }
         for (face, &camera) in capture.cameras.iter().enumerate() {
             if let Ok((mut camera, _)) = face_cameras.get_mut(camera) {
