@@ -191,7 +191,12 @@ impl Plugin for PrismPlugin {
             skybox::SkyboxPlugin,
         ));
         planar::plugin(app);
+    }
+
+    fn finish(&self, app: &mut App) {
         #[cfg(feature = "gltf")]
         gltf::plugin(app, self.gltf);
+        #[cfg(not(feature = "gltf"))]
+        let _ = app;
     }
 }

@@ -177,9 +177,7 @@ fn finish_bake(
     }
     let event = ProbeBaked { probe: job.probe, path: job.path.clone(), result };
     baked.write(event.clone());
-    if commands.get_entity(job.probe).is_ok() {
-        commands.trigger(event);
-    }
+    commands.trigger(event);
 }
 
 /// Decodes a KTX2 file's bytes with Bevy's loader (what the asset server does with a `.ktx2`

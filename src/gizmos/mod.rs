@@ -12,6 +12,9 @@
 //! - the cube of a [`ProbeLight`] with [`LightVolume::Cube`].
 //!
 //! Turn the group on or off as any gizmo group (`GizmoConfigStore`), or from the inspector.
+//! Bevy draws gizmos in every view whose layers they share, probe captures and planar views
+//! included, so a probe's cubemap shows the gizmos near it: to keep them out of reflections,
+//! give the group's `GizmoConfig::render_layers` a layer only your camera has.
 
 use bevy::gizmos::config::{GizmoConfigGroup, GizmoConfigStore};
 use bevy::prelude::*;

@@ -23,6 +23,7 @@
 //! | `normalTexture` | `normal_map_texture` |
 //! | metallic 1, roughness 0 (with [`GltfMaterials::mirrors`]) | [`RefractiveMaterial::mirror`] tinted by the base colour |
 //!
+//! Textures are read at the mesh's first UVs (a texture on `TEXCOORD_1` is read at the first).
 //! Not mapped: `KHR_materials_specular` (the Fresnel of a `RefractiveMaterial` follows from its
 //! IOR; a specular factor or colour other than 1 is reported once per material), the
 //! transmission and thickness *textures*, emission, occlusion, clearcoat, anisotropy, alpha
@@ -121,7 +122,8 @@ fn dropped_specular(material: &gltf::Material) -> Option<String> {
     (factor != 1.0 || !white).then(|| format!("specularFactor {factor}, specularColorFactor {color:?}"))
 }
 
-/// Registers the conversion with Bevy's glTF loader (if the app has one).
+/// Registers the conversion with Bevy's glTF loader (if the app has one); called from
+/// `PrismPlugin::finish`, after Bevy's own handler (whose material this one replaces).
 pub(crate) fn plugin(app: &mut App, settings: GltfMaterials) {
     let Some(handlers) = app.world().get_resource::<GltfExtensionHandlers>() else { return };
     let handler = Box::new(RefractiveGltf { settings, converted: HashSet::default() });

@@ -26,7 +26,7 @@
 //! takes over, and the automatic one goes. With [`AutoProbes::enabled`] off, each object that
 //! needs a probe is reported once, naming it and the fix.
 
-use bevy::camera::primitives::Aabb;
+use bevy::camera::primitives::{Aabb, MeshAabb};
 use bevy::camera::visibility::RenderLayers;
 use bevy::math::Affine3A;
 use bevy::platform::collections::{HashMap, HashSet};
@@ -65,6 +65,7 @@ impl Default for AutoProbes {
 #[derive(Component, Reflect, Clone, Debug, Default, PartialEq)]
 #[reflect(Component, Debug, Clone, Default)]
 pub struct AutoProbe {
+    #[entities]
     objects: Vec<Entity>,
 }
 
@@ -77,8 +78,9 @@ impl AutoProbe {
 
 /// On an object: the automatic probe its material samples (after its own, an ancestor's or
 /// [`UseProbe`]'s, which take over).
-#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct AutoProbed(pub Entity);
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
+#[reflect(Component, Debug, Clone)]
+pub(crate) struct AutoProbed(#[entities] pub Entity);
 
 /// On a glTF primitive: it shares the automatic probe of its siblings (the glTF loader marks
 /// the primitives it converts).
@@ -90,12 +92,13 @@ pub(super) fn plugin(app: &mut App) {
     app.init_resource::<AutoProbes>()
         .register_type::<AutoProbes>()
         .register_type::<AutoProbe>()
+        .register_type::<AutoProbed>()
         .register_type::<ShareAutoProbe>();
 }
 
 type ObjectItem<'a> = (
     Entity,
-    &'a MeshMaterial3d<RefractiveMaterial>,
+    (&'a MeshMaterial3d<RefractiveMaterial>, Option<&'a Mesh3d>, Option<&'a RenderLayers>),
     Option<&'a UseProbe>,
     Option<&'a AutoProbed>,
     Option<&'a Aabb>,
@@ -112,21 +115,30 @@ pub(super) fn assign_auto_probes(
     objects: Query<ObjectItem, (Without<super::CaptureTwin>, Without<crate::PlanarViewCamera>)>,
     orphans: Query<Entity, (With<AutoProbed>, Without<MeshMaterial3d<RefractiveMaterial>>)>,
     user_probes: Query<(), (With<ReflectionProbe>, Without<AutoProbe>)>,
-    mut probes: Query<(Entity, &mut AutoProbe, &mut Transform, &ChildOf)>,
+    mut probes: Query<(
+        Entity,
+        &mut AutoProbe,
+        &mut Transform,
+        Option<&ChildOf>,
+        Option<&mut AutoResolution>,
+        Option<&RenderLayers>,
+    )>,
     parents: Query<&ChildOf>,
     transforms: Query<(&GlobalTransform, Option<&RenderLayers>)>,
     materials: Res<Assets<RefractiveMaterial>>,
+    meshes: Res<Assets<Mesh>>,
     planar: Res<crate::planar::PlanarMirrors>,
     mut warned: Local<HashSet<Entity>>,
 ) {
     for entity in &orphans {
-        commands.entity(entity).remove::<AutoProbed>();
+        commands.entity(entity).try_remove::<AutoProbed>();
     }
-    // Group root -> its members needing a probe: (member, world from member, member bounds).
-    let mut groups: HashMap<Entity, Vec<(Entity, Affine3A, Aabb)>> = HashMap::default();
+    // Group root -> its members needing a probe: (member, world from member, member bounds,
+    // member layers).
+    let mut groups: HashMap<Entity, Vec<(Entity, Affine3A, Aabb, Option<RenderLayers>)>> = HashMap::default();
     // Probes kept whatever this frame decides (members waiting for their bounds or material).
     let mut kept: HashSet<Entity> = HashSet::default();
-    for (entity, handle, use_probe, auto, aabb, transform, parent, share) in &objects {
+    for (entity, (handle, mesh, layers), use_probe, auto, aabb, transform, parent, share) in &objects {
         let Some(material) = materials.get(&handle.0) else {
             kept.extend(auto.map(|a| a.0));
             continue;
@@ -138,7 +150,7 @@ pub(super) fn assign_auto_probes(
         let needs = !own && material.environment.is_none() && !planar.is_planar(entity);
         if !needs || !settings.enabled {
             if auto.is_some() {
-                commands.entity(entity).remove::<AutoProbed>();
+                commands.entity(entity).try_remove::<AutoProbed>();
             }
             if needs && warned.insert(entity) {
                 warn!(
@@ -152,22 +164,33 @@ pub(super) fn assign_auto_probes(
             }
             continue;
         }
+        // Bevy computes no bounds for `NoFrustumCulling` or `NoAutoAabb` meshes: their mesh's.
+        let aabb =
+            aabb.copied().or_else(|| mesh.and_then(|m| meshes.get(&m.0)).and_then(|m| m.compute_aabb()));
         let Some(aabb) = aabb else {
             kept.extend(auto.map(|a| a.0));
             continue;
         };
         let root = parent.filter(|_| share).map_or(entity, |p| p.parent());
-        groups.entry(root).or_default().push((entity, transform.affine(), *aabb));
+        groups.entry(root).or_default().push((entity, transform.affine(), aabb, layers.cloned()));
     }
     warned.retain(|e| objects.contains(*e));
 
     let auto_of: HashMap<Entity, Entity> =
         objects.iter().filter_map(|(e, _, _, auto, ..)| auto.map(|a| (e, a.0))).collect();
     for (root, members) in &groups {
-        let Ok((root_transform, layers)) = transforms.get(*root) else { continue };
+        let Ok((root_transform, root_layers)) = transforms.get(*root) else { continue };
+        // A parent scaled to zero (a pop-in animation) has no inverse: wait.
+        let det = root_transform.affine().matrix3.determinant();
+        if !(det.is_finite() && det != 0.0) {
+            kept.extend(members.iter().filter_map(|m| auto_of.get(&m.0)));
+            continue;
+        }
         let local_from_world = root_transform.affine().inverse();
+        // The captures see what the object is drawn in: its own layers, or its parent's.
+        let layers = members.iter().find_map(|m| m.3.clone()).or_else(|| root_layers.cloned());
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        for (_, world_from_member, aabb) in members {
+        for (_, world_from_member, aabb, _) in members {
             let (c, h) = (Vec3::from(aabb.center), Vec3::from(aabb.half_extents));
             for corner in 0..8 {
                 let sign = Vec3::new(
@@ -184,16 +207,35 @@ pub(super) fn assign_auto_probes(
         // The probe one of its members already has, if it is still this group's.
         let existing = members.iter().find_map(|(m, ..)| {
             let p = *auto_of.get(m)?;
-            probes.get(p).ok().filter(|(.., child_of)| child_of.parent() == *root).map(|_| p)
+            probes
+                .get(p)
+                .ok()
+                .filter(|(_, _, _, child_of, ..)| child_of.is_some_and(|c| c.parent() == *root))
+                .map(|_| p)
         });
         let probe = match existing {
             Some(p) => {
-                let (_, mut auto, mut transform, _) = probes.get_mut(p).expect("checked above");
-                if transform.translation.distance(centre) > 1e-4 * (hi - lo).length() {
+                let (_, mut auto, mut transform, _, mut resolution, old_layers) =
+                    probes.get_mut(p).expect("checked above");
+                // Moved only by more than 1 % of the object's size: bounds that wobble (skinned
+                // meshes) do not recapture the probe every frame.
+                if !(transform.translation.distance(centre) <= 0.01 * (hi - lo).length()) {
                     transform.translation = centre;
                 }
                 if auto.objects != objects {
                     auto.objects = objects;
+                }
+                // A probe whose `AutoResolution` you removed keeps the size you gave it.
+                if let Some(resolution) = resolution.as_mut()
+                    && settings.is_changed()
+                    && **resolution != settings.resolution
+                {
+                    **resolution = settings.resolution;
+                }
+                if let Some(layers) = &layers
+                    && old_layers != Some(layers)
+                {
+                    commands.entity(p).try_insert(layers.clone());
                 }
                 p
             }
@@ -210,7 +252,7 @@ pub(super) fn assign_auto_probes(
                     ChildOf(*root),
                 ));
                 if let Some(layers) = layers {
-                    probe.insert(layers.clone());
+                    probe.insert(layers);
                 }
                 probe.id()
             }
@@ -218,13 +260,14 @@ pub(super) fn assign_auto_probes(
         kept.insert(probe);
         for (member, ..) in members {
             if auto_of.get(member) != Some(&probe) {
-                commands.entity(*member).insert(AutoProbed(probe));
+                commands.entity(*member).try_insert(AutoProbed(probe));
             }
         }
     }
-    for (probe, ..) in &probes {
-        if !kept.contains(&probe) {
-            commands.entity(probe).despawn();
+    // Unused, or detached from their object (a parent gone before the spawn applied).
+    for (probe, _, _, parent, ..) in &probes {
+        if !kept.contains(&probe) || parent.is_none() {
+            commands.entity(probe).try_despawn();
         }
     }
 }

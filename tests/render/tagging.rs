@@ -144,6 +144,51 @@ fn automatic_probes_follow_their_objects() {
     assert!(r.exit_requested().is_none());
 }
 
+/// Odd cases a game makes: an object Bevy computes no bounds for (`NoFrustumCulling`) gets a
+/// probe from its mesh's bounds; one scaled to zero gets none until it has a size (and never a
+/// NaN position); a probe detached from its object is replaced, not left capturing.
+#[test]
+fn automatic_probes_handle_odd_objects() {
+    let mut r = renderer();
+    fixed_size(&mut r, 4);
+    let m = mesh(&mut r, offset_sphere(Vec3::new(0.0, 0.5, 0.0)));
+    let mirror = refractive(&mut r, RefractiveMaterial::mirror());
+    let unbounded = r
+        .world_mut()
+        .spawn((
+            m.clone(),
+            mirror.clone(),
+            bevy::camera::visibility::NoFrustumCulling,
+            Transform::from_xyz(-1.0, 0.0, 0.0),
+        ))
+        .id();
+    let popping = r
+        .world_mut()
+        .spawn((m.clone(), mirror.clone(), Transform::from_xyz(1.0, 0.0, 0.0).with_scale(Vec3::ZERO)))
+        .id();
+    spawn_camera(&mut r, Vec3::new(0.0, 0.0, 6.0), Vec3::ZERO);
+    settle_shaders(&mut r, 10);
+    r.step(2);
+    let probes = auto_probes(&mut r);
+    assert_eq!(probes.iter().map(|p| p.2).collect::<Vec<_>>(), vec![unbounded], "{probes:?}");
+    assert!(probes[0].1.distance(Vec3::new(-1.0, 0.5, 0.0)) < 1e-4, "at its mesh's centre: {probes:?}");
+
+    r.world_mut().get_mut::<Transform>(popping).unwrap().scale = Vec3::ONE;
+    r.step(2);
+    let probes = auto_probes(&mut r);
+    let grown = probes.iter().find(|p| p.2 == popping).expect("a probe once it has a size");
+    assert!(grown.1.distance(Vec3::new(1.0, 0.5, 0.0)) < 1e-4, "{probes:?}");
+
+    let detached = probes.iter().find(|p| p.2 == unbounded).unwrap().0;
+    r.world_mut().entity_mut(detached).remove::<ChildOf>();
+    r.step(2);
+    assert!(r.world().get_entity(detached).is_err(), "the detached probe is despawned");
+    let probes = auto_probes(&mut r);
+    assert_eq!(probes.len(), 2, "and replaced: {probes:?}");
+    assert!(probes.iter().all(|p| p.1.is_finite()));
+    assert!(r.exit_requested().is_none());
+}
+
 /// A binary glTF (`.glb`) of `mesh` (positions, normals, UVs, indices) drawn with the material
 /// whose JSON is `material` (extensions named in it are listed as used).
 pub fn glb(mesh: &Mesh, material: &str, extensions: &[&str]) -> Vec<u8> {
