@@ -139,7 +139,8 @@ impl Default for ReflectionProbe {
 /// extent, in pixels, of the bounding box of an object that samples the probe
 /// ([`ProbeSampler`]), over all active non-capture cameras: the centre of a mirror sphere of that diameter then shows
 /// about one cube texel per pixel (its reflected direction turns 4/D radians per pixel there,
-/// a face spans π/2 radians), the rest of it more. Boxes are clipped just in front of the eye
+/// a face spans π/2 radians), the rest of it more; a glass object's extent counts twice (its
+/// lens magnifies what stands near it). Boxes are clipped just in front of the eye
 /// and to the viewport, so an object around the camera counts as filling the view; an object
 /// no camera sees gets `min`; a probe that no `ProbeSampler` names keeps its own resolution
 /// (clamped), and so does every probe while no active perspective camera can measure it.

@@ -189,6 +189,29 @@ fn automatic_probes_handle_odd_objects() {
     assert!(r.exit_requested().is_none());
 }
 
+/// Automatic probes take their size from the screen: a glass ball's twice a mirror ball's of
+/// the same size (its lens magnifies what stands near it), both from `π·D/8`.
+#[test]
+fn glass_probes_get_twice_the_mirror_size() {
+    let mut r = HeadlessRenderer::new(400, 400);
+    let m = mesh(&mut r, sphere(0.5));
+    let (g, s) =
+        (refractive(&mut r, RefractiveMaterial::glass()), refractive(&mut r, RefractiveMaterial::mirror()));
+    let glass = r.world_mut().spawn((m.clone(), g, Transform::from_xyz(-1.0, 0.0, 0.0))).id();
+    let mirror = r.world_mut().spawn((m, s, Transform::from_xyz(1.0, 0.0, 0.0))).id();
+    let main = r.main_camera();
+    r.world_mut().spawn((main, Transform::from_xyz(0.0, 0.0, 6.0).looking_at(Vec3::ZERO, Vec3::Y)));
+    settle_shaders(&mut r, 10);
+    r.step(6);
+    let size_of = |r: &mut HeadlessRenderer, object: Entity| {
+        let probe = auto_probes(r).into_iter().find(|p| p.2 == object).unwrap().0;
+        r.world().get::<bevy_prism::ProbeCubemap>(probe).unwrap().resolution
+    };
+    let (g, m) = (size_of(&mut r, glass), size_of(&mut r, mirror));
+    // The ball is about 83 pixels across: π·83/8 = 33 → 64 for the mirror, 128 for the glass.
+    assert_eq!((g, m), (128, 64));
+}
+
 /// A binary glTF (`.glb`) of `mesh` (positions, normals, UVs, indices) drawn with the material
 /// whose JSON is `material` (extensions named in it are listed as used).
 pub fn glb(mesh: &Mesh, material: &str, extensions: &[&str]) -> Vec<u8> {

@@ -6,8 +6,9 @@
 //! and height) over the active non-capture cameras sets the size `π·D/8`, rounded up to a
 //! power of two: at the centre of a mirror sphere of diameter `D`, the reflected direction
 //! turns `2 · 2/D` radians per pixel and a face spans `π/2` radians, so that size is one
-//! texel per pixel there (the rim, compressed, gets more). Flat mirrors magnify more than
-//! spheres and refraction magnifies by the lens; `max` caps them.
+//! texel per pixel there (the rim, compressed, gets more). Refraction magnifies by the lens:
+//! a dielectric sampler's extent counts [`LENS_FACTOR`] times. Flat mirrors magnify more
+//! than spheres; `max` caps them.
 //!
 //! Sizes grow at once and shrink only when `π·D/8` is below `SHRINK` of the current size
 //! (hysteresis), so an object near a threshold does not rebuild its probe every frame. The
@@ -20,6 +21,12 @@ use bevy::prelude::*;
 
 use super::super::{AutoResolution, ProbeCapture, ProbeFaceCamera, ReflectionProbe, WantedResolution};
 use super::{CaptureBudget, ProbeSampler, ProbeSchedule, ProbeUpdate};
+
+/// How much more a dielectric sampler's extent counts than a mirror's: a glass object shows
+/// what stands near it through a lens, silhouettes magnified (the edge of a box beside a glass
+/// ball, `examples/glass_scene` at 720p, was a staircase of texels at the mirror's size and
+/// smooth at twice it).
+pub(super) const LENS_FACTOR: f32 = 2.0;
 
 /// A probe shrinks only when its ideal size is below this fraction of its current size.
 pub(super) const SHRINK: f32 = 0.4;
@@ -151,7 +158,8 @@ pub(super) fn choose_resolutions(
         let extent = if visible.get() {
             let (centre, half) = super::local_box(aabb);
             let corners = corners(transform, centre, half);
-            views.iter().map(|v| v.extent(&corners)).fold(0.0, f32::max)
+            let lens = if sampler.ior.is_some() { LENS_FACTOR } else { 1.0 };
+            lens * views.iter().map(|v| v.extent(&corners)).fold(0.0, f32::max)
         } else {
             0.0
         };
