@@ -107,8 +107,6 @@ use bevy::prelude::*;
 
 pub use api::*;
 
-#[cfg(feature = "gltf")]
-pub use gltf::{gltf_dispersion, refractive_from_gltf};
 pub use light::{LightStats, environment_light};
 pub use material::{DEFAULT_INTERNAL_BOUNCES, MAX_INTERNAL_BOUNCES, check_cube_texture};
 pub use planar::{MAX_PLANAR_DEPTH, MAX_PLANAR_VIEWS};

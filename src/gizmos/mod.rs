@@ -70,7 +70,7 @@ type ProbeItem<'a> = (
     Entity,
     &'a ReflectionProbe,
     &'a GlobalTransform,
-    Option<&'a ProbeSchedule>,
+    &'a ProbeSchedule,
     Option<&'a ProbeLight>,
     Option<&'a ShowProbeGizmo>,
 );
@@ -85,6 +85,8 @@ fn draw_probes(
     if !config.enabled {
         return;
     }
+    // The drawn probes' centres and colours, for the sampler lines.
+    let mut drawn: bevy::platform::collections::HashMap<Entity, (Vec3, Color)> = default();
     for (entity, probe, transform, schedule, light, show) in &probes {
         if !(group.draw_all || show.is_some()) {
             continue;
@@ -100,19 +102,21 @@ fn draw_probes(
         let half = group.face_size;
         for face in 0..6 {
             let normal = face_direction(face, 0.5, 0.5).normalize();
-            let rendered = schedule.is_some_and(|s| s.rendering[face]);
-            let shade = if rendered { color } else { color.with_alpha(0.2) };
+            let shade = if schedule.rendering[face] { color } else { color.with_alpha(0.2) };
             let rotation = Quat::from_rotation_arc(Vec3::Z, normal);
             gizmos.rect(Isometry3d::new(centre + normal * half, rotation), Vec2::splat(1.6 * half), shade);
         }
-        for (sampler, object) in &samplers {
-            if sampler.probe == entity && object.translation() != centre {
-                gizmos.line(object.translation(), centre, color.with_alpha(0.6));
-            }
-        }
+        drawn.insert(entity, (centre, color));
         if let Some(ProbeLight { volume: LightVolume::Cube(size), .. }) = light {
             let box_transform = Transform::from_translation(centre).with_scale(Vec3::splat(*size));
             gizmos.cube(box_transform, color.with_alpha(0.4));
+        }
+    }
+    for (sampler, object) in &samplers {
+        if let Some(&(centre, color)) = drawn.get(&sampler.probe)
+            && object.translation() != centre
+        {
+            gizmos.line(object.translation(), centre, color.with_alpha(0.6));
         }
     }
 }

@@ -65,7 +65,7 @@ const MIRROR_ROUGHNESS: f32 = 1e-3;
 
 /// The [`RefractiveMaterial`] a glTF material becomes, if `settings` convert it; `dispersion` is
 /// `KHR_materials_dispersion`'s value (0 without it).
-pub fn refractive_from_gltf(
+fn refractive_from_gltf(
     m: &GltfMaterial,
     dispersion: f32,
     settings: GltfMaterials,
@@ -102,7 +102,7 @@ pub fn refractive_from_gltf(
 }
 
 /// `KHR_materials_dispersion`'s `dispersion` of a glTF material (0 without it).
-pub fn gltf_dispersion(material: &gltf::Material) -> f32 {
+fn gltf_dispersion(material: &gltf::Material) -> f32 {
     material
         .extension_value("KHR_materials_dispersion")
         .and_then(|e| e.get("dispersion"))

@@ -33,7 +33,7 @@ use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 
 use super::{RefractiveMaterial, UseProbe};
-use crate::probe::{AutoResolution, ReflectionProbe};
+use crate::probe::{AutoResolution, ReflectionProbe, box_corners};
 
 /// Whether objects without a probe get one, and its face sizes (a resource; change it at any
 /// time). See the [module docs](self).
@@ -143,10 +143,9 @@ pub(super) fn assign_auto_probes(
             kept.extend(auto.map(|a| a.0));
             continue;
         };
-        let own = use_probe.is_some()
-            || core::iter::once(entity)
-                .chain(parents.iter_ancestors(entity))
-                .any(|e| user_probes.contains(e));
+        // A probe of the user's (through `UseProbe`, or on it or an ancestor) takes over.
+        let own = super::binding::probe_of(entity, use_probe, None, &parents, |e| user_probes.contains(e))
+            .is_some();
         let needs = !own && material.environment.is_none() && !planar.is_planar(entity);
         if !needs || !settings.enabled {
             if auto.is_some() {
@@ -191,14 +190,8 @@ pub(super) fn assign_auto_probes(
         let layers = members.iter().find_map(|m| m.3.clone()).or_else(|| root_layers.cloned());
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         for (_, world_from_member, aabb, _) in members {
-            let (c, h) = (Vec3::from(aabb.center), Vec3::from(aabb.half_extents));
-            for corner in 0..8 {
-                let sign = Vec3::new(
-                    if corner & 1 == 0 { -1.0 } else { 1.0 },
-                    if corner & 2 == 0 { -1.0 } else { 1.0 },
-                    if corner & 4 == 0 { -1.0 } else { 1.0 },
-                );
-                let p = local_from_world.transform_point3(world_from_member.transform_point3(c + sign * h));
+            let local_from_member = GlobalTransform::from(local_from_world * *world_from_member);
+            for p in box_corners(&local_from_member, aabb.center.into(), aabb.half_extents.into()) {
                 (lo, hi) = (lo.min(p), hi.max(p));
             }
         }

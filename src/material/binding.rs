@@ -218,7 +218,7 @@ pub(super) struct ResolvedExits(HashMap<AssetId<Mesh>, ExitSurface>);
 
 /// The probe an entity's material samples: the one [`UseProbe`] names, or the entity's own or
 /// its nearest ancestor's, or else its automatic one.
-fn probe_of(
+pub(super) fn probe_of(
     entity: Entity,
     use_probe: Option<&UseProbe>,
     auto: Option<&AutoProbed>,

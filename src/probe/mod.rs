@@ -56,11 +56,11 @@ pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
 pub(crate) use capture::same_skybox;
 pub use clustering::LightClustering;
-pub(crate) use update::CapturesOnly;
 pub use update::{
     CaptureBudget, DEMAND_GAIN, ProbeReady, ProbeSampler, ProbeSchedule, ProbeStats, ProbeUpdate,
     RecaptureProbes, WholeCubemapRead,
 };
+pub(crate) use update::{CapturesOnly, box_corners};
 
 /// Camera order of every capture view: far below any user camera, so that captures render
 /// first and every other camera sees this frame's cubemaps.

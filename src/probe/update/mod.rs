@@ -40,6 +40,7 @@ use super::{ProbeCapture, ProbeCubemap, ProbeFaceCamera, ProbeSystems, Reflectio
 pub use changes::RecaptureProbes;
 pub(crate) use demand::CapturesOnly;
 pub use demand::ProbeSampler;
+pub(crate) use resolution::corners as box_corners;
 pub use schedule::DEMAND_GAIN;
 
 /// When a probe re-renders its faces. Under a [`CaptureBudget`], a face that is due may wait

@@ -98,7 +98,7 @@ impl View {
 }
 
 /// The eight corners of a local box (`centre`, half extents `half`) under `transform`.
-fn corners(transform: &GlobalTransform, centre: Vec3, half: Vec3) -> [Vec3; 8] {
+pub(crate) fn corners(transform: &GlobalTransform, centre: Vec3, half: Vec3) -> [Vec3; 8] {
     core::array::from_fn(|i| {
         let sign = Vec3::new(
             if i & 1 == 0 { -1.0 } else { 1.0 },
