@@ -142,8 +142,8 @@ fn inspector_contents(
     ));
     ui.label(format!("{} planar views this frame (outside the budget)", stats.planar_views));
     ui.label(format!(
-        "{} probe lights · {} filtering this frame · {} filter passes",
-        light_stats.lights, light_stats.filtering, light_stats.filtered
+        "{} probe lights · {} filtering this frame · {} filter passes · {} faces of the budget to filters",
+        light_stats.lights, light_stats.filtering, light_stats.filtered, stats.faces_for_filters
     ));
     budget_controls(ui, budget);
     egui::CollapsingHeader::new("Probes").default_open(true).show(ui, |ui| {

@@ -11,9 +11,15 @@
 //! paused (the shading alone) and rendering every face every frame (the shading and one GGX
 //! filter pass per probe per frame).
 //!
+//! `--passes N` instead splits a capture view's time (N probes, every face every frame) into the
+//! main world, the render world's preparation and the passes, with everything, only the
+//! `StandardMaterial` objects or nothing drawn, against the probes paused; `--filter-cost` times
+//! one GGX filter pass in faces of its probe. The default mode also fits frame time against face
+//! texels per probe count: the intercept per capture view is its fixed cost.
+//!
 //! ```text
-//! cargo run --features headless --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
-//!     [--light-clustering cpu|gpu] [--rough-pairs 5] [--csv out.csv]
+//! cargo run --all-features --example bench_probes -- [--size 512] [--frames 15] [--resolutions 64,128,256]
+//!     [--light-clustering cpu|gpu] [--rough-pairs 5] [--passes 7] [--filter-cost] [--csv out.csv]
 //! ```
 //!
 //! Times are medians of wall-clock frame times (simulation, rendering and waiting for the GPU)
@@ -54,6 +60,13 @@ struct Args {
     /// Measure rough against smooth materials instead, in this many alternating pairs
     #[arg(long)]
     rough_pairs: Option<u32>,
+    /// Measure what a GGX filter pass costs in faces instead (one probe per face resolution)
+    #[arg(long)]
+    filter_cost: bool,
+    /// Attribute the frame instead: time per render pass and per frame stage, with no probe
+    /// and with this many probes at each face resolution
+    #[arg(long)]
+    passes: Option<u32>,
     /// CSV to write
     #[arg(long)]
     csv: Option<String>,
@@ -140,6 +153,205 @@ fn rough_pairs(size: u32, frames: u32, pairs: u32, resolution: u32) -> (String, 
     (csv, table)
 }
 
+/// `probes` small mirror spheres in a row above the scene, each with its own probe.
+fn spawn_probe_row(r: &mut HeadlessRenderer, probes: u32, resolution: u32) {
+    let world = r.world_mut();
+    let sphere = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.3).mesh().uv(48, 24));
+    let mirror = world.resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::mirror());
+    for i in 0..probes {
+        let x = (i as f32 - (probes as f32 - 1.0) / 2.0) * 0.7;
+        world.spawn((
+            Mesh3d(sphere.clone()),
+            MeshMaterial3d(mirror.clone()),
+            ReflectionProbe { resolution, ..default() },
+            Transform::from_xyz(x, 1.5, -0.5),
+        ));
+    }
+}
+
+/// Where a capture view's time goes: `probes` probes at `resolution`, every face every frame,
+/// against the same scene with the captures seeing nothing (the views' passes without their
+/// draws) and with the probes paused (no capture views), alternating in one run; each
+/// configuration's frame split into the main world with extraction, the render world's
+/// preparation (specialisation, queueing, bind groups) and the encoding and execution of the
+/// passes (llvmpipe executes at submission).
+fn attribute(size: u32, frames: u32, probes: u32, resolution: u32, rounds: u32) -> String {
+    use bevy::camera::visibility::RenderLayers;
+    use bevy::render::{Render, RenderApp, RenderSystems};
+    use std::sync::{Arc, Mutex};
+
+    /// Instants of the render schedule's stage boundaries.
+    #[derive(Resource, Clone, Default)]
+    struct Marks(Arc<Mutex<Vec<(usize, Instant)>>>);
+    fn mark<const N: usize>(marks: Res<Marks>) {
+        marks.0.lock().unwrap().push((N, Instant::now()));
+    }
+    let marks = Marks::default();
+    let render_marks = marks.clone();
+    let mut r = HeadlessRenderer::with_setup(size, size, move |app| {
+        app.sub_app_mut(RenderApp).insert_resource(render_marks).add_systems(
+            Render,
+            (
+                mark::<0>.in_set(RenderSystems::ExtractCommands),
+                mark::<1>.after(RenderSystems::PrepareBindGroups).before(RenderSystems::Render),
+                mark::<2>.after(RenderSystems::Render).before(RenderSystems::Cleanup),
+            ),
+        );
+    });
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
+    scene::spawn(r.world_mut(), resolution, false);
+    spawn_probe_row(&mut r, probes, resolution);
+    // Mirrors and glass on layer 1, everything else on layer 0: captures can leave either out.
+    let world = r.world_mut();
+    let refractive: Vec<Entity> =
+        world.query_filtered::<Entity, With<MeshMaterial3d<RefractiveMaterial>>>().iter(world).collect();
+    for e in refractive {
+        world.entity_mut(e).insert(RenderLayers::layer(1));
+    }
+    let camera = r.main_camera();
+    r.world_mut().spawn((camera, scene::camera_transform(), RenderLayers::from_layers(&[0, 1])));
+    r.settle(30);
+    let set = |r: &mut HeadlessRenderer, layers: Option<RenderLayers>, update: ProbeUpdate| {
+        let world = r.world_mut();
+        let mut q = world.query::<&mut ReflectionProbe>();
+        for mut p in q.iter_mut(world) {
+            p.capture_layers = layers.clone();
+            p.update = update;
+        }
+    };
+    let all = Some(RenderLayers::from_layers(&[0, 1]));
+    let configs: [(&str, Option<RenderLayers>, ProbeUpdate); 4] = [
+        ("every face, everything drawn", all.clone(), ProbeUpdate::EveryFrame),
+        ("every face, StandardMaterial objects only", Some(RenderLayers::layer(0)), ProbeUpdate::EveryFrame),
+        ("every face, nothing drawn", Some(RenderLayers::layer(31)), ProbeUpdate::EveryFrame),
+        ("probes paused", all, ProbeUpdate::Paused),
+    ];
+    // Per configuration: frame, main world + extraction, preparation, passes (ms), per frame.
+    let mut samples: Vec<Vec<[f64; 5]>> = vec![Vec::new(); configs.len()];
+    for _ in 0..rounds {
+        for (i, (_, layers, update)) in configs.iter().enumerate() {
+            set(&mut r, layers.clone(), *update);
+            r.step(4);
+            for _ in 0..frames {
+                marks.0.lock().unwrap().clear();
+                let start = Instant::now();
+                r.step(1);
+                let end = Instant::now();
+                let m = marks.0.lock().unwrap().clone();
+                let at = |n: usize| m.iter().find(|(k, _)| *k == n).map_or(end, |(_, t)| *t);
+                let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1000.0;
+                samples[i].push([
+                    ms(start, end),
+                    ms(start, at(0)),
+                    ms(at(0), at(1)),
+                    ms(at(1), at(2)),
+                    ms(at(2), end),
+                ]);
+            }
+        }
+    }
+    let median = |v: &[[f64; 5]], k: usize| {
+        let mut x: Vec<f64> = v.iter().map(|s| s[k]).collect();
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    let views = probes * 6;
+    let mut out = format!(
+        "\n### {probes} probes at {resolution}² ({views} capture views), {rounds} rounds of {frames} frames, medians\n\n| configuration | frame ms | main world + extraction | render-world preparation | passes (encode + submit) | rest (GPU wait) |\n|---|---:|---:|---:|---:|---:|\n"
+    );
+    for (i, (name, ..)) in configs.iter().enumerate() {
+        out += &format!(
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+            median(&samples[i], 0),
+            median(&samples[i], 1),
+            median(&samples[i], 2),
+            median(&samples[i], 3),
+            median(&samples[i], 4)
+        );
+    }
+    let paused = configs.len() - 1;
+    out += "\nper capture view, over probes paused (ms): frame / main world / preparation / passes / GPU wait\n\n";
+    for (i, (name, ..)) in configs.iter().enumerate().take(paused) {
+        let per_view = |k: usize| (median(&samples[i], k) - median(&samples[paused], k)) / views as f64;
+        out += &format!(
+            "- {name}: {:.2} / {:.2} / {:.2} / {:.2} / {:.2}\n",
+            per_view(0),
+            per_view(1),
+            per_view(2),
+            per_view(3),
+            per_view(4)
+        );
+    }
+    out
+}
+
+/// What a GGX filter pass of a probe's cubemap costs in faces of that probe: one mirror probe
+/// at `resolution` with and without a `ProbeLight` (a filter pass every frame while every face
+/// renders), each also paused, alternating in one run; medians. Returns a Markdown row.
+fn filter_cost(size: u32, frames: u32, resolution: u32, rounds: u32) -> String {
+    let mut r = HeadlessRenderer::new(size, size);
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
+    scene::spawn(r.world_mut(), resolution, false);
+    let world = r.world_mut();
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.4).mesh().uv(64, 32));
+    let material = world.resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::mirror());
+    let probe = world
+        .spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(material),
+            ReflectionProbe { resolution, ..default() },
+            Transform::from_xyz(0.0, 1.5, -0.5),
+        ))
+        .id();
+    let camera = r.main_camera();
+    r.world_mut().spawn((camera, scene::camera_transform()));
+    r.settle(30);
+    let set = |r: &mut HeadlessRenderer, light: bool, update: ProbeUpdate| {
+        let mut e = r.world_mut().entity_mut(probe);
+        if light {
+            e.insert(ProbeLight { volume: LightVolume::Cameras, ..default() });
+        } else {
+            e.remove::<ProbeLight>();
+        }
+        e.get_mut::<ReflectionProbe>().unwrap().update = update;
+    };
+    let configs = [
+        (true, ProbeUpdate::EveryFrame),
+        (false, ProbeUpdate::EveryFrame),
+        (true, ProbeUpdate::Paused),
+        (false, ProbeUpdate::Paused),
+    ];
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); configs.len()];
+    let mut passes = 0u64;
+    for _ in 0..rounds {
+        for (i, &(light, update)) in configs.iter().enumerate() {
+            set(&mut r, light, update);
+            r.step(8);
+            let before = r.world().resource::<bevy_prism::LightStats>().filtered;
+            times[i].push(median_frame(&mut r, 0, frames));
+            if i == 0 {
+                passes += r.world().resource::<bevy_prism::LightStats>().filtered - before;
+            }
+        }
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let [lit, unlit, lit_paused, unlit_paused] = [0, 1, 2, 3].map(|i| median(&times[i]));
+    let face = (unlit - unlit_paused) / 6.0;
+    let filter = (lit - lit_paused) - (unlit - unlit_paused);
+    let per_frame = passes as f64 / (rounds * frames) as f64;
+    format!(
+        "| {resolution} | {lit:.1} | {unlit:.1} | {lit_paused:.1} | {unlit_paused:.1} | {per_frame:.2} | {face:.2} | {:.2} | {:.2} |\n",
+        filter / per_frame.max(1e-3),
+        filter / per_frame.max(1e-3) / face
+    )
+}
+
 struct Measurement {
     probes: u32,
     shading: CaptureShading,
@@ -161,22 +373,10 @@ fn measure(
     r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     r.world_mut().insert_resource(clustering);
     r.world_mut().insert_resource(shading);
+    // The scene's own spheres stay without probes (no automatic ones): the baseline has none.
+    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
     scene::spawn(r.world_mut(), resolution, false);
-    let (sphere, mirror) = {
-        let world = r.world_mut();
-        let sphere = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.3).mesh().uv(48, 24));
-        let mirror = world.resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::mirror());
-        (sphere, mirror)
-    };
-    for i in 0..probes {
-        let x = (i as f32 - (probes as f32 - 1.0) / 2.0) * 0.7;
-        r.world_mut().spawn((
-            Mesh3d(sphere.clone()),
-            MeshMaterial3d(mirror.clone()),
-            ReflectionProbe { resolution, ..default() },
-            Transform::from_xyz(x, 1.5, -0.5),
-        ));
-    }
+    spawn_probe_row(&mut r, probes, resolution);
     let camera = r.main_camera();
     r.world_mut().spawn((camera, scene::camera_transform()));
     r.settle(30);
@@ -198,6 +398,18 @@ fn measure(
 /// Bytes per texel of a capture view's own render textures: the HDR main texture pair
 /// (`Rgba16Float`, 2 × 8 B) and the depth texture (`Depth32Float`, 4 B).
 const VIEW_TEXTURE_BYTES_PER_TEXEL: u64 = 2 * 8 + 4;
+
+/// Prints a Markdown report and writes it to `path`, if given.
+fn report(out: String, path: Option<String>) -> ExitCode {
+    println!("{out}");
+    if let Some(path) = path
+        && let Err(e) = std::fs::write(&path, out)
+    {
+        eprintln!("error: cannot write {path}: {e}");
+        return ExitCode::FAILURE;
+    }
+    ExitCode::SUCCESS
+}
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -231,6 +443,25 @@ fn main() -> ExitCode {
         }
         return ExitCode::SUCCESS;
     }
+    if args.filter_cost {
+        let mut out = format!(
+            "adapter: {}\nmain view {1}x{1}, one mirror probe, 6 rounds of {2} frames, medians (ms)\n\n| face res | light, every face | no light, every face | light, paused | no light, paused | filter passes/frame | one face | one filter pass | filter ÷ face |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+            HeadlessRenderer::new(8, 8).adapter_name(),
+            args.size,
+            args.frames
+        );
+        for &res in &args.resolutions {
+            out += &filter_cost(args.size, args.frames, res, 6);
+        }
+        return report(out, args.csv);
+    }
+    if let Some(probes) = args.passes {
+        let mut out = format!("adapter: {}\n", HeadlessRenderer::new(8, 8).adapter_name());
+        for &res in &args.resolutions {
+            out += &attribute(args.size, args.frames, probes, res, 3);
+        }
+        return report(out, args.csv);
+    }
     let (base, adapter) = measure(args.size, args.frames, 0, 0, simple, clustering);
     let mut rows = vec![base];
     for &res in &args.resolutions {
@@ -248,6 +479,9 @@ fn main() -> ExitCode {
         "| probes | capture shading | face res | faces/frame | frame ms | × no probes | one face ÷ main view | probe textures MiB/probe | + view targets MiB/probe |"
     );
     println!("|---:|---|---:|---:|---:|---:|---:|---:|---:|");
+    let mut csv_fit = String::from(
+        "adapter,probes,intercept_ms,ms_per_1000_face_texels,fixed_ms_per_capture_view,fixed_over_no_probe_frame\n",
+    );
     let mut csv = String::from(
         "adapter,main_view,probes,capture_shading,face_resolution,faces_per_frame,median_frame_ms,ratio_to_no_probes,face_cost_over_main_view,probe_texture_bytes_per_probe,view_target_bytes_per_probe,light_clustering\n",
     );
@@ -284,7 +518,44 @@ fn main() -> ExitCode {
             views
         );
     }
+    // The fixed cost of a capture view: a straight line through frame time against face
+    // texels, per probe count (simplified capture shading), leaves at zero texels what no
+    // pixel explains.
+    for probes in [1, 7] {
+        let points: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|m| m.probes == probes && m.shading == simple)
+            .map(|m| (m.faces as f64 * (m.resolution as f64).powi(2), m.median_ms))
+            .collect();
+        if points.len() < 2 {
+            continue;
+        }
+        let n = points.len() as f64;
+        let (mx, my) =
+            (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+        let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        let intercept = my - slope * mx;
+        let views = 6.0 * probes as f64;
+        let fixed = (intercept - base_ms) / views;
+        println!(
+            "\n{probes} probe(s): frame ≈ {intercept:.1} ms + {:.3} ms per 1000 face texels; fixed cost per capture view {fixed:.2} ms = {:.3} of the no-probe frame",
+            slope * 1000.0,
+            fixed / base_ms
+        );
+        csv_fit += &format!(
+            "\"{adapter}\",{probes},{intercept:.3},{:.6},{fixed:.4},{:.5}\n",
+            slope * 1000.0,
+            fixed / base_ms
+        );
+    }
     if let Some(path) = args.csv {
+        let fit_path = path.replace(".csv", "-fit.csv");
+        if let Err(e) = std::fs::write(&fit_path, &csv_fit) {
+            eprintln!("error: cannot write {fit_path}: {e}");
+            return ExitCode::FAILURE;
+        }
         if let Err(e) = std::fs::write(&path, csv) {
             eprintln!("error: cannot write {path}: {e}");
             return ExitCode::FAILURE;

@@ -1,30 +1,26 @@
-//! The one GPU filtering path of the crate: Bevy's environment-map filter
-//! (`GeneratedEnvironmentMapLight`: importance-sampled GGX with blue noise for the specular mip
-//! chain, a cosine convolution for the diffuse irradiance; Karis 2013's split sum), run for
-//! exactly the frames a filter pass is owed instead of every frame, and checked in the render
-//! world to have run.
+//! The one GPU filtering path of the crate, main-world side: which filter entities owe a pass
+//! this frame ([`FilterPass`]), and whether the render world ran it (`prefilter` runs the
+//! passes: the GGX prefilter of the specular mip chain and the diffuse irradiance).
 
 use std::sync::{Arc, Mutex};
 
 use bevy::asset::RenderAssetUsages;
 use bevy::diagnostic::FrameCount;
 use bevy::image::Image;
-use bevy::light::{EnvironmentMapLight, GeneratedEnvironmentMapLight};
-use bevy::pbr::generate::{GeneratorBindGroups, GeneratorPipelines, RenderEnvironmentMap};
+use bevy::light::EnvironmentMapLight;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
-    Extent3d, PipelineCache, TextureDimension, TextureFormat, TextureUsages, TextureViewDescriptor,
-    TextureViewDimension,
+    Extent3d, TextureDimension, TextureFormat, TextureUsages, TextureViewDescriptor, TextureViewDimension,
 };
-use bevy::render::sync_world::MainEntity;
 
 use super::LightStats;
+use crate::probe::{CaptureBudget, FilterDebt};
 
-/// Face size of the diffuse irradiance cubemap (what Bevy's filter writes).
-const IRRADIANCE_SIZE: u32 = 32;
+/// Face size of the diffuse irradiance cubemap: irradiance varies slowly with the normal.
+const IRRADIANCE_SIZE: u32 = 16;
 
-/// On an entity with an `EnvironmentMapLight`: Bevy's filter writes its maps from `source`
-/// when a pass is owed (one pass, then the component is removed again; see the module docs).
+/// On an entity with an `EnvironmentMapLight`: the prefilter writes its maps from `source`
+/// when a pass is owed.
 #[derive(Component, Debug)]
 pub(super) struct EnvironmentFilter {
     /// The cubemap filtered.
@@ -40,8 +36,6 @@ pub(super) struct EnvironmentFilter {
     pub(super) requested: Option<u32>,
     /// Despawn the entity once its pass ran and none is owed (a sky's one-off filter).
     pub(super) once: bool,
-    /// Bevy has seen the filter once: see [`run_filters`].
-    pub(super) primed: bool,
     /// A one-off filter with [`Replaces`] that ran: its light is ready to take over.
     pub(super) done: bool,
     /// A pass was seen to run into these maps: they hold a filtered cubemap.
@@ -58,7 +52,6 @@ impl EnvironmentFilter {
             pending: true,
             requested: None,
             once: true,
-            primed: false,
             done: false,
             ran: false,
         }
@@ -70,35 +63,30 @@ impl EnvironmentFilter {
 #[derive(Component, Clone, Copy, Debug)]
 pub(super) struct Replaces;
 
+/// On a filter entity for the frame its pass is owed in (extracted by `prefilter`).
+#[derive(Component, Clone, Copy, Debug)]
+pub(super) struct FilterPass;
+
 /// Main entities whose filter pass ran, with the frame it ran in, written by the render world
 /// and read (and emptied) by the main world.
 #[derive(Resource, Clone, Default)]
-pub(super) struct FilterLog(Arc<Mutex<Vec<(Entity, u32)>>>);
+pub(super) struct FilterLog(pub(super) Arc<Mutex<Vec<(Entity, u32)>>>);
 
-/// Requests owed filter passes (for the frame after their targets exist), notices passes Bevy
-/// skipped (pipelines still compiling, images not on the GPU yet) and owes them again, and
-/// removes `GeneratedEnvironmentMapLight` after each pass.
-///
-/// Bevy 0.19.1 builds a filter's bind groups with commands that apply only after its filter
-/// pass of that frame, so the first frame a `GeneratedEnvironmentMapLight` (or one with new
-/// targets) is present filters nothing, or into the previous targets. Each new filter is
-/// therefore primed: present for one frame, uncounted, before the first pass it owes.
+/// Requests owed filter passes (from the frame after their targets exist: the render world has
+/// them then), notices passes the render world skipped (pipelines still compiling, images not
+/// on the GPU yet) and owes them again.
 pub(super) fn run_filters(
     mut commands: Commands,
     frame: Res<FrameCount>,
     log: Res<FilterLog>,
     mut stats: ResMut<LightStats>,
-    mut filters: Query<(
-        Entity,
-        &mut EnvironmentFilter,
-        &EnvironmentMapLight,
-        Has<GeneratedEnvironmentMapLight>,
-        Has<Replaces>,
-    )>,
+    budget: Res<CaptureBudget>,
+    mut debt: ResMut<FilterDebt>,
+    mut filters: Query<(Entity, &mut EnvironmentFilter, Has<FilterPass>, Has<Replaces>)>,
 ) {
     let ran: Vec<(Entity, u32)> = std::mem::take(&mut *log.0.lock().unwrap());
     stats.filtering = 0;
-    for (entity, mut filter, light, generating, replaces) in &mut filters {
+    for (entity, mut filter, owed_now, replaces) in &mut filters {
         let made = *filter.targets_frame.get_or_insert(frame.0);
         if let Some(at) = filter.requested {
             if ran.iter().any(|&(e, f)| e == entity && f >= at) {
@@ -107,36 +95,29 @@ pub(super) fn run_filters(
                 stats.filtered += 1;
             } else if frame.0 >= at + 2 {
                 // The render world answers within two frames (one more with pipelined
-                // rendering): Bevy skipped the pass.
+                // rendering): it skipped the pass.
                 filter.requested = None;
                 filter.pending = true;
             }
         }
-        let generated = GeneratedEnvironmentMapLight {
-            environment_map: filter.source.clone(),
-            intensity: light.intensity,
-            rotation: light.rotation,
-            ..default()
-        };
         let ready = frame.0 > made;
-        if ready && !filter.primed {
-            filter.primed = true;
-            commands.entity(entity).insert(generated);
-        } else if ready && filter.pending && filter.requested.is_none() {
-            commands.entity(entity).insert(generated);
+        if ready && filter.pending && filter.requested.is_none() {
+            commands.entity(entity).insert(FilterPass);
             filter.pending = false;
             filter.requested = Some(frame.0);
             stats.filtering += 1;
-        } else if filter.once && !filter.pending && filter.requested.is_none() && filter.primed {
+            // GPU work like faces: the next frames render fewer.
+            debt.add(budget.faces_per_filter, filter.size);
+        } else if filter.once && !filter.pending && filter.requested.is_none() && filter.ran {
             if replaces {
                 // A probe light's new targets: `update_lights` takes them over.
                 filter.done = true;
-                commands.entity(entity).try_remove::<GeneratedEnvironmentMapLight>();
+                commands.entity(entity).try_remove::<FilterPass>();
             } else {
                 commands.entity(entity).despawn();
             }
-        } else if generating {
-            commands.entity(entity).remove::<GeneratedEnvironmentMapLight>();
+        } else if owed_now {
+            commands.entity(entity).remove::<FilterPass>();
         }
     }
 }
@@ -194,8 +175,8 @@ pub fn environment_light(
     Ok((light.clone(), (Name::new("environment light filter"), light, filter)))
 }
 
-/// The images Bevy's filter writes: a diffuse irradiance cube and a specular cube with a full
-/// mip chain of `size`² faces (the layout Bevy's `generate_environment_map_light` makes).
+/// The images the prefilter writes: a diffuse irradiance cube and a specular cube with a full
+/// mip chain of `size`² faces (the layout Bevy's `EnvironmentMapLight` reads).
 fn filter_targets(images: &mut Assets<Image>, size: u32) -> (Handle<Image>, Handle<Image>) {
     let cube = |size: u32, mips: u32| {
         let extent = Extent3d { width: size, height: size, depth_or_array_layers: 6 };
@@ -219,26 +200,7 @@ fn filter_targets(images: &mut Assets<Image>, size: u32) -> (Handle<Image>, Hand
         });
         image
     };
-    // Probe resolutions are powers of two (validated by the probe), as Bevy's filter needs.
+    // Probe resolutions are powers of two (validated by the probe): a full chain down to 1².
     let mips = size.ilog2() + 1;
     (images.add(cube(IRRADIANCE_SIZE, 1)), images.add(cube(size, mips)))
-}
-
-/// Records the probe lights whose filter pass ran this frame (Bevy's filter skips entities
-/// while its pipelines compile).
-pub(super) fn log_filter_passes(
-    passes: Query<&MainEntity, (With<RenderEnvironmentMap>, With<GeneratorBindGroups>)>,
-    pipelines: Option<Res<GeneratorPipelines>>,
-    cache: Res<PipelineCache>,
-    frame: Res<FrameCount>,
-    log: Res<FilterLog>,
-) {
-    let Some(p) = pipelines else { return };
-    let ready = [p.downsample_first, p.downsample_second, p.copy, p.radiance, p.irradiance]
-        .iter()
-        .all(|&id| cache.get_compute_pipeline(id).is_some());
-    if ready && !passes.is_empty() {
-        // The main world's frame number, extracted by Bevy.
-        log.0.lock().unwrap().extend(passes.iter().map(|e| (e.id(), frame.0)));
-    }
 }

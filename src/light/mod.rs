@@ -8,14 +8,14 @@
 //! Bevy's PBR shades image-based light with the split-sum approximation (Karis, "Real Shading
 //! in Unreal Engine 4", SIGGRAPH 2013): a mip chain of the environment prefiltered with the GGX
 //! lobe of increasing roughness (sampled by roughness), and a diffuse irradiance cubemap. The
-//! filtering is Bevy's own compute filter (`GeneratedEnvironmentMapLight`: importance-sampled
-//! GGX with blue noise, and a cosine convolution for irradiance); Bevy runs it every frame for
-//! as long as that component is present, so this module adds it for one frame after the
-//! probe's cubemap was rewritten — once every face it needs was captured since the last pass
-//! (a [`CaptureBudget`](crate::CaptureBudget) spreads a probe's faces over frames), or
-//! [`MAX_FILTER_DELAY`] frames after the first of them, and after a change of resolution —
-//! and removes it again: a `Paused`, converged `Once` or unchanged `OnChange` probe costs no
-//! filtering at all.
+//! filtering is this module's own compute prefilter (`prefilter`: GGX and cosine lobes read
+//! from the cubemap's mip chain by filtered importance sampling), run once after the probe's
+//! cubemap was rewritten — once every face it needs was captured since the last pass (a
+//! [`CaptureBudget`](crate::CaptureBudget) spreads a probe's faces over frames), or
+//! [`MAX_FILTER_DELAY`] frames after the first of them, and after a change of resolution: a
+//! `Paused`, converged `Once` or unchanged `OnChange` probe costs no filtering at all. Each
+//! pass counts in the [`CaptureBudget`](crate::CaptureBudget) as
+//! [`CaptureBudget::faces_per_filter`](crate::CaptureBudget::faces_per_filter) faces.
 //! [`LightStats`] counts the filter passes that ran.
 //!
 //! ## Rough materials
@@ -33,10 +33,10 @@
 //! the same one-bounce-per-frame rule as probes seeing each other.
 //!
 //! ## Submodules
-//! - `filter`: the one GPU filtering path (Bevy's filter, run on the frames a pass is owed,
-//!   checked in the render world to have run), also serving
-//!   [`EquirectSkybox`](crate::skybox::EquirectSkybox)'s environment light
-//!   ([`environment_light`]);
+//! - `filter`: which filter entities owe a pass this frame, checked in the render world to
+//!   have run, also serving [`EquirectSkybox`](crate::skybox::EquirectSkybox)'s environment
+//!   light ([`environment_light`]);
+//! - `prefilter` (with `prefilter.wgsl`): the passes, in the render world;
 //! - `cameras`: the fallback that gives a probe's light to the cameras' own
 //!   `EnvironmentMapLight` ([`LightVolume::Cameras`]).
 //!
@@ -47,13 +47,14 @@
 
 mod cameras;
 mod filter;
+mod prefilter;
 
 use bevy::camera::visibility::{RenderLayers, VisibilitySystems};
 use bevy::light::{EnvironmentMapLight, LightProbe, ParallaxCorrection};
 use bevy::prelude::*;
+use bevy::render::RenderApp;
 use bevy::render::renderer::RenderDevice;
 use bevy::render::settings::WgpuFeatures;
-use bevy::render::{Render, RenderApp, RenderSystems};
 
 pub use filter::environment_light;
 use filter::{EnvironmentFilter, FilterLog};
@@ -238,16 +239,9 @@ impl Plugin for ProbeLightPlugin {
             )
             .add_systems(PostUpdate, read_whole_cubemaps.before(ProbeSystems::Update));
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
-            render_app
-                .insert_resource(log)
-                // Right after Bevy's filter: what its query saw is what ran.
-                .add_systems(
-                    Render,
-                    filter::log_filter_passes
-                        .after(bevy::pbr::generate::filtering_system)
-                        .before(RenderSystems::Render),
-                );
+            render_app.insert_resource(log);
         }
+        app.add_plugins(prefilter::plugin);
     }
 }
 
@@ -453,8 +447,6 @@ fn update_lights(
                 }
                 filter.source = cube.image.clone();
                 filter.pending = true;
-                // Bevy's bind groups of the old cubemap are used once more: prime again.
-                filter.primed = false;
             }
             // A new size: the old maps stay lit while the new ones are filtered on a job entity,
             // then take over (no black frame).

@@ -3,7 +3,7 @@
 //! A rough [`RefractiveMaterial`](crate::RefractiveMaterial) (perceptual `roughness` `r`,
 //! GGX `α = r²` as Bevy's `StandardMaterial`; Walter et al. 2007, "Microfacet models for
 //! refraction through rough surfaces") reads each ray's light from the probe cubemap
-//! prefiltered with the GGX lobe (Bevy's filter, level `r · (levels − 1)`), along the ray the
+//! prefiltered with the GGX lobe (`light::prefilter`, level `r · (levels − 1)`), along the ray the
 //! distance search found for the lobe's dominant direction. The light is weighted as the split
 //! sum does (Karis 2013): the prefiltered radiance times the lobe's directional albedo
 //! [`albedo`] (GGX with Fresnel 1 and height-correlated Smith masking, integrated here and

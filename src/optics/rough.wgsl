@@ -47,7 +47,7 @@ fn box_level(alpha: f32, texels: f32, levels: u32) -> f32 {
     return clamp(log2(max(per_texel, 1.0)), 0.0, f32(max(levels, 1u) - 1u));
 }
 
-// The level of a GGX-prefiltered chain of `levels` levels (Bevy's filter: level k holds
+// The level of a GGX-prefiltered chain of `levels` levels (light::prefilter: level k holds
 // perceptual roughness k / (levels − 1)) for a lobe of GGX `alpha`.
 fn chain_level(alpha: f32, levels: u32) -> f32 {
     return sqrt(clamp(alpha, 0.0, 1.0)) * f32(max(levels, 1u) - 1u);

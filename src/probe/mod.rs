@@ -56,6 +56,7 @@ pub(crate) use baked::BakedState;
 pub use baked::{BakedCubemap, check_cubemap};
 pub(crate) use capture::same_skybox;
 pub use clustering::LightClustering;
+pub(crate) use update::FilterDebt;
 pub use update::{
     CaptureBudget, DEMAND_GAIN, ProbeReady, ProbeSampler, ProbeSchedule, ProbeStats, ProbeUpdate,
     RecaptureProbes, WholeCubemapRead,

@@ -301,7 +301,7 @@ fn convert_equirect_skyboxes(
                 let square = size == cube.texture_descriptor.size.width;
                 let cubemap = images.add(cube);
                 let light = sky.environment_light.map(|intensity| {
-                    // Bevy's filter needs power-of-two faces.
+                    // The prefilter's full mip chain needs power-of-two faces.
                     let light_cube = match square {
                         true => cubemap.clone(),
                         false => images.add(equirect_to_cubemap(&source, size)?.0),

@@ -324,7 +324,12 @@ fn budgeted_bounces_do_not_depend_on_spawn_order() {
 #[test]
 fn bad_budget_and_interval_fall_back() {
     let mut r = renderer();
-    r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 0, texels_per_frame: 0, bounces: 0 });
+    r.world_mut().insert_resource(CaptureBudget {
+        faces_per_frame: 0,
+        texels_per_frame: 0,
+        bounces: 0,
+        ..default()
+    });
     let probe = r
         .world_mut()
         .spawn((

@@ -12,10 +12,10 @@
 
 use bevy::prelude::*;
 use bevy_prism::LightStats;
-use bevy_prism::ProbeSchedule;
 use bevy_prism::headless::{HeadlessRenderer, LinearImage};
 use bevy_prism::optics;
 use bevy_prism::prelude::*;
+use bevy_prism::{ProbeSchedule, ProbeStats};
 
 use crate::common::*;
 
@@ -156,6 +156,8 @@ fn standard_material_reflects_the_probe() {
 #[test]
 fn filtering_runs_only_after_the_cubemap_changed() {
     let (mut r, probe, cube, camera) = scene(Surface::Metal { roughness: 0.0 }, ProbeUpdate::EveryFrame);
+    // Filter passes outside the budget first: six faces every frame (the debt is checked below).
+    r.world_mut().insert_resource(CaptureBudget { faces_per_filter: 0, ..default() });
     warm_up(&mut r);
     assert_eq!(r.world().resource::<LightStats>().filtered, 0, "a probe that never captured was filtered");
 
@@ -204,22 +206,42 @@ fn filtering_runs_only_after_the_cubemap_changed() {
     assert!(changed >= 20, "the moved cube should change the reflection ({changed} pixels)");
 
     // Two faces per frame: a cubemap is refreshed every third frame, and filtered once each.
-    r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 2, ..default() });
+    // With each pass counted as two faces, the frame after a request renders none: every
+    // fourth frame.
     set_probe_updates(&mut r, ProbeUpdate::EveryFrame);
-    let mut requests = Vec::new();
-    for frame in 0..14 {
-        r.step(1);
-        let faces = r.world().get::<ProbeSchedule>(probe).unwrap().rendering.iter().filter(|&&x| x).count();
-        assert!(faces <= 2, "frame {frame}: {faces} faces over a budget of 2");
-        if r.world().resource::<LightStats>().filtering > 0 {
-            requests.push(frame);
+    for (faces_per_filter, period) in [(0, 3), (2, 4)] {
+        r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 2, faces_per_filter, ..default() });
+        let mut requests = Vec::new();
+        let mut faces_after_request = Vec::new();
+        for frame in 0..18 {
+            r.step(1);
+            let faces =
+                r.world().get::<ProbeSchedule>(probe).unwrap().rendering.iter().filter(|&&x| x).count();
+            assert!(faces <= 2, "frame {frame}: {faces} faces over a budget of 2");
+            if requests.last().is_some_and(|&f| f + 1 == frame) {
+                let paid = r.world().resource::<ProbeStats>().faces_for_filters;
+                faces_after_request.push((faces, paid));
+            }
+            if r.world().resource::<LightStats>().filtering > 0 {
+                requests.push(frame);
+            }
         }
+        // The first request may come early (the switch from the previous budget).
+        let steady = &requests[1..];
+        assert!(
+            steady.len() >= 3,
+            "faces_per_filter {faces_per_filter}: filter requests at frames {requests:?}"
+        );
+        assert!(
+            steady.windows(2).all(|w| w[1] - w[0] == period),
+            "faces_per_filter {faces_per_filter}: filter requests at frames {requests:?}, not every {period}"
+        );
+        let want = if faces_per_filter == 0 { (2, 0) } else { (0, 2) };
+        assert!(
+            faces_after_request[1..].iter().all(|&f| f == want),
+            "faces_per_filter {faces_per_filter}: (faces, faces for filters) after each request {faces_after_request:?}"
+        );
     }
-    assert!(requests.len() >= 3, "filter requests at frames {requests:?}");
-    assert!(
-        requests.windows(2).all(|w| w[1] - w[0] == 3),
-        "filter requests at frames {requests:?}, not every third"
-    );
 
     // A new face size: the old maps stay lit until the new ones are filtered (no black frame),
     // then the new cubemap's reflection shows.

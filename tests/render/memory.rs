@@ -293,6 +293,8 @@ fn churn_returns_to_baseline(
     }
     r.step(2);
     let (growth, report) = growth(&samples, 1.0);
+    // Shown with --nocapture: the figure behind a pass.
+    println!("resident memory: {report}");
     assert!(r.exit_requested().is_none());
     assert_eq!(counts(r), before, "views, images, materials or GPU images left behind");
     assert_eq!(GpuObjectCounts::of(r), gpu, "GPU objects left behind");
@@ -300,16 +302,14 @@ fn churn_returns_to_baseline(
 }
 
 /// A probe light whose cubemap changes every frame (a box moving beside it) is filtered every
-/// frame; over 100 frames, counts and GPU objects stay at baseline and resident memory should
-/// stay flat. It does not on llvmpipe: 29.9 kB per filter pass (2026-12-22), the same for a
-/// rough material's GGX chain and for probe-light churn, and nothing without the filter pass
-/// (bisected by skipping `GeneratedEnvironmentMapLight`): Bevy 0.19.1's filter makes a fresh
-/// uniform buffer, storage views and a dozen 1×1×6 placeholder textures per pass. Ignored until
-/// fixed (see docs/limitations.md); run it with `--ignored`.
+/// frame (no budget); over 300 frames, counts and GPU objects stay at baseline and resident
+/// memory stays flat. With Bevy 0.19.1's filter it grew by 29.9 kB per pass on llvmpipe (a fresh
+/// uniform buffer, storage views and a dozen 1×1×6 placeholder textures per pass); the crate's
+/// prefilter keeps its views, buffers and bind groups while the textures live.
 #[test]
-#[ignore = "known: Bevy's environment-map filter pass grows resident memory on llvmpipe (29.9 kB per pass)"]
 fn probe_light_filtering_keeps_memory_flat() {
     let mut r = renderer();
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     let moving = spawn_box(&mut r, Vec3::new(2.0, 0.0, 0.0), 1.0, Vec3::X);
     spawn_camera(&mut r, Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO);
     let ball = mesh(&mut r, sphere(0.5));
@@ -318,10 +318,10 @@ fn probe_light_filtering_keeps_memory_flat() {
     let probe = ReflectionProbe { resolution: 4, ..default() };
     r.world_mut().spawn((ball, MeshMaterial3d(metal), probe, ProbeLight::default(), Transform::IDENTITY));
     let before = r.world().resource::<bevy_prism::LightStats>().filtered;
-    churn_returns_to_baseline(&mut r, 100, |r, i| {
+    churn_returns_to_baseline(&mut r, 300, |r, i| {
         r.world_mut().get_mut::<Transform>(moving).unwrap().translation.y = (i % 7) as f32 * 0.1;
         r.step(1);
     });
     let passes = r.world().resource::<bevy_prism::LightStats>().filtered - before;
-    assert!(passes >= 100, "filtered {passes} times");
+    assert!(passes >= 300, "filtered {passes} times");
 }

@@ -100,16 +100,47 @@ pub struct CaptureBudget {
     /// (one level of reflections of reflections builds per frame), and the captures per face
     /// of [`ProbeUpdate::Once`] (default 3).
     pub bounces: u32,
+    /// Faces (of the filtered probe's size) one GGX filter pass of a probe's cubemap counts as
+    /// (for a [`ProbeLight`](crate::ProbeLight) or rough materials; default 2): the frames
+    /// after a pass render that many faces fewer, so filtering is GPU work within the budget,
+    /// not on top of it. 0 leaves filter passes outside the budget.
+    pub faces_per_filter: u32,
 }
 
 impl CaptureBudget {
     /// No limit: every due face renders.
-    pub const UNLIMITED: Self = Self { faces_per_frame: u32::MAX, texels_per_frame: u64::MAX, bounces: 3 };
+    pub const UNLIMITED: Self =
+        Self { faces_per_frame: u32::MAX, texels_per_frame: u64::MAX, bounces: 3, faces_per_filter: 0 };
 }
 
 impl Default for CaptureBudget {
     fn default() -> Self {
-        Self { faces_per_frame: 6, texels_per_frame: 6 * 512 * 512, bounces: 3 }
+        Self { faces_per_frame: 6, texels_per_frame: 6 * 512 * 512, bounces: 3, faces_per_filter: 2 }
+    }
+}
+
+/// Budget taken by GPU work other than faces (filter passes, `light::filter`), paid by the
+/// frames after it: faces and texels.
+#[derive(Resource, Default, Debug)]
+pub(crate) struct FilterDebt {
+    faces: u64,
+    texels: u64,
+}
+
+impl FilterDebt {
+    /// Owes `faces` faces of `size`² texels.
+    pub(crate) fn add(&mut self, faces: u32, size: u32) {
+        self.faces = self.faces.saturating_add(faces as u64);
+        self.texels = self.texels.saturating_add(faces as u64 * (size as u64).pow(2));
+    }
+
+    /// Pays what one frame's `budget` can from it; returns the budget left for faces.
+    fn pay(&mut self, budget: &CaptureBudget) -> (u32, u64) {
+        let faces = self.faces.min(budget.faces_per_frame as u64);
+        let texels = self.texels.min(budget.texels_per_frame);
+        self.faces -= faces;
+        self.texels -= texels;
+        (budget.faces_per_frame - faces as u32, budget.texels_per_frame - texels)
     }
 }
 
@@ -190,6 +221,9 @@ pub struct ProbeStats {
     /// Planar views rendering this frame (one per camera that sees a planar mirror's front;
     /// outside the [`CaptureBudget`]: a planar view shows its camera's frame).
     pub planar_views: u32,
+    /// Faces of this frame's budget that went to earlier filter passes
+    /// ([`CaptureBudget::faces_per_filter`]).
+    pub faces_for_filters: u32,
 }
 
 /// Says that every face of the probe `0`'s cubemap is read this frame, whatever the cameras
@@ -202,6 +236,7 @@ pub struct WholeCubemapRead(pub Entity);
 pub(super) fn plugin(app: &mut App) {
     app.init_resource::<ProbeStats>()
         .init_resource::<CaptureBudget>()
+        .init_resource::<FilterDebt>()
         .register_type::<ProbeStats>()
         .register_type::<CaptureBudget>()
         .register_type::<ProbeSchedule>()
@@ -300,6 +335,7 @@ fn update_faces(
     mut inputs: changes::ChangeInputs,
     mut whole: MessageReader<WholeCubemapRead>,
     budget: Res<CaptureBudget>,
+    mut debt: ResMut<FilterDebt>,
     mut ready: MessageWriter<ProbeReady>,
     mut stats: ResMut<ProbeStats>,
 ) {
@@ -458,7 +494,9 @@ fn update_faces(
     for d in &mut due {
         d.demand = if d.demand.is_finite() && top > 0.0 { d.demand / top } else { 1.0 };
     }
-    let picked = schedule::pick(&due, budget.faces_per_frame, budget.texels_per_frame);
+    let (faces, texels) = debt.pay(&budget);
+    next.faces_for_filters = budget.faces_per_frame - faces;
+    let picked = schedule::pick(&due, faces, texels, budget.texels_per_frame);
 
     // Apply the pick.
     for &i in &picked {

@@ -44,9 +44,10 @@ impl Due {
 }
 
 /// The faces to render: indices into `due`, by falling priority, while `faces` and `texels`
-/// hold. Ties go to the lower index, so the pick is deterministic. A face larger than the
-/// whole texel budget renders alone, when it comes first: it would never render otherwise.
-pub(super) fn pick(due: &[Due], faces: u32, texels: u64) -> Vec<usize> {
+/// (what this frame has left of the budget) hold. Ties go to the lower index, so the pick is
+/// deterministic. A face larger than the whole texel budget `whole` renders alone, when it
+/// comes first and the frame has all of it: it would never render otherwise.
+pub(super) fn pick(due: &[Due], faces: u32, texels: u64, whole: u64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..due.len()).collect();
     order.sort_by(|&a, &b| due[b].priority().total_cmp(&due[a].priority()).then(a.cmp(&b)));
     let (mut left_faces, mut left_texels) = (faces, texels);
@@ -56,7 +57,7 @@ pub(super) fn pick(due: &[Due], faces: u32, texels: u64) -> Vec<usize> {
             break;
         }
         if due[i].texels > left_texels {
-            if picked.is_empty() && due[i].texels > texels {
+            if picked.is_empty() && due[i].texels > whole && texels == whole {
                 picked.push(i);
                 break;
             }
@@ -85,7 +86,7 @@ mod tests {
                 .zip(demands)
                 .map(|(&age, &demand)| Due { age, period: 1, demand, texels: 1 })
                 .collect();
-            let picked = pick(&due, budget, u64::MAX);
+            let picked = pick(&due, budget, u64::MAX, u64::MAX);
             assert!(picked.len() as u32 <= budget);
             for age in ages.iter_mut() {
                 *age = age.map(|a| a + 1);
@@ -136,7 +137,7 @@ mod tests {
             }
             let due = [0.0, 1.0].map(|demand| Due { age: None, period: 1, demand, texels: 1 });
             let due: Vec<Due> = due.iter().zip(ages).map(|(d, age)| Due { age, ..*d }).collect();
-            for i in pick(&due, 1, u64::MAX) {
+            for i in pick(&due, 1, u64::MAX, u64::MAX) {
                 renders[i] += 1;
                 ages[i] = Some(0);
             }
@@ -150,9 +151,9 @@ mod tests {
     fn texels_are_a_second_limit() {
         let due = [4096u64, 16384, 1024].map(|texels| Due { age: Some(1), period: 1, demand: 0.0, texels });
         // 16384 does not fit in 10000 after 4096; 1024 still does.
-        assert_eq!(pick(&due, 6, 10_000), vec![0, 2]);
-        assert_eq!(pick(&due, 1, u64::MAX), vec![0]);
-        assert!(pick(&due, 0, u64::MAX).is_empty());
+        assert_eq!(pick(&due, 6, 10_000, 10_000), vec![0, 2]);
+        assert_eq!(pick(&due, 1, u64::MAX, u64::MAX), vec![0]);
+        assert!(pick(&due, 0, u64::MAX, u64::MAX).is_empty());
     }
 
     /// A face larger than the whole texel budget (a 2048² probe under the default 6 · 512²)
@@ -163,9 +164,9 @@ mod tests {
         let big = Due { age: Some(5), period: 1, demand: 0.0, texels: 2048 * 2048 };
         let small = Due { age: Some(1), period: 1, demand: 0.0, texels: 64 * 64 };
         let budget = 6 * 512 * 512;
-        assert_eq!(pick(&[small, big, small], 6, budget), vec![1]);
+        assert_eq!(pick(&[small, big, small], 6, budget, budget), vec![1]);
         let older_small = Due { age: Some(9), ..small };
-        assert_eq!(pick(&[older_small, big, small], 6, budget), vec![0, 2]);
+        assert_eq!(pick(&[older_small, big, small], 6, budget, budget), vec![0, 2]);
         let mut ages = [Some(0u32); 7];
         let mut big_renders = 0;
         for _ in 0..70 {
@@ -177,7 +178,7 @@ mod tests {
                 .enumerate()
                 .map(|(i, &age)| Due { age, ..if i == 0 { big } else { small } })
                 .collect();
-            for i in pick(&due, 6, budget) {
+            for i in pick(&due, 6, budget, budget) {
                 big_renders += (i == 0) as u32;
                 ages[i] = Some(0);
             }
