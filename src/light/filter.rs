@@ -93,6 +93,9 @@ pub(super) fn run_filters(
                 filter.requested = None;
                 filter.ran = true;
                 stats.filtered += 1;
+                // GPU work like faces: the next frames render fewer. Only passes that ran are
+                // owed (where compute is missing none runs, and faces keep the whole budget).
+                debt.add(budget.faces_per_filter, filter.size);
             } else if frame.0 >= at + 2 {
                 // The render world answers within two frames (one more with pipelined
                 // rendering): it skipped the pass.
@@ -106,8 +109,6 @@ pub(super) fn run_filters(
             filter.pending = false;
             filter.requested = Some(frame.0);
             stats.filtering += 1;
-            // GPU work like faces: the next frames render fewer.
-            debt.add(budget.faces_per_filter, filter.size);
         } else if filter.once && !filter.pending && filter.requested.is_none() && filter.ran {
             if replaces {
                 // A probe light's new targets: `update_lights` takes them over.

@@ -244,6 +244,8 @@ fn faces_no_view_samples_are_not_rendered() {
 fn faces_render_where_the_views_do_not_tell() {
     for case in ["orthographic", "probe light"] {
         let mut r = renderer();
+        // Every face every frame: no frame short of faces after a filter pass.
+        r.world_mut().insert_resource(CaptureBudget { faces_per_filter: 0, ..default() });
         let probe = flat_mirror(&mut r);
         let eye = Transform::from_xyz(0.5, 0.3, 4.0).looking_at(Vec3::ZERO, Vec3::Y);
         let projection = match case {

@@ -206,8 +206,8 @@ fn filtering_runs_only_after_the_cubemap_changed() {
     assert!(changed >= 20, "the moved cube should change the reflection ({changed} pixels)");
 
     // Two faces per frame: a cubemap is refreshed every third frame, and filtered once each.
-    // With each pass counted as two faces, the frame after a request renders none: every
-    // fourth frame.
+    // With each pass counted as two faces, the frame after the pass was seen to run (two after
+    // its request) renders none: every fourth frame.
     set_probe_updates(&mut r, ProbeUpdate::EveryFrame);
     for (faces_per_filter, period) in [(0, 3), (2, 4)] {
         r.world_mut().insert_resource(CaptureBudget { faces_per_frame: 2, faces_per_filter, ..default() });
@@ -218,7 +218,7 @@ fn filtering_runs_only_after_the_cubemap_changed() {
             let faces =
                 r.world().get::<ProbeSchedule>(probe).unwrap().rendering.iter().filter(|&&x| x).count();
             assert!(faces <= 2, "frame {frame}: {faces} faces over a budget of 2");
-            if requests.last().is_some_and(|&f| f + 1 == frame) {
+            if requests.last().is_some_and(|&f| f + 2 == frame) {
                 let paid = r.world().resource::<ProbeStats>().faces_for_filters;
                 faces_after_request.push((faces, paid));
             }
@@ -239,7 +239,7 @@ fn filtering_runs_only_after_the_cubemap_changed() {
         let want = if faces_per_filter == 0 { (2, 0) } else { (0, 2) };
         assert!(
             faces_after_request[1..].iter().all(|&f| f == want),
-            "faces_per_filter {faces_per_filter}: (faces, faces for filters) after each request {faces_after_request:?}"
+            "faces_per_filter {faces_per_filter}: (faces, faces for filters) two frames after each request {faces_after_request:?}"
         );
     }
 
