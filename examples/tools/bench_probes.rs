@@ -90,8 +90,7 @@ fn median_frame(r: &mut HeadlessRenderer, warm: u32, frames: u32) -> f64 {
 /// CSV row per pair and mode.
 fn rough_pairs(size: u32, frames: u32, pairs: u32, resolution: u32) -> (String, String) {
     let mut r = HeadlessRenderer::new(size, size);
-    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
-    scene::spawn(r.world_mut(), resolution, false);
+    spawn_scene(&mut r, resolution);
     // A sun with shadows, as a game's first scene has: the rough variant's highlights read it.
     r.world_mut().spawn((
         DirectionalLight { illuminance: 10_000.0, shadow_maps_enabled: true, ..default() },
@@ -153,6 +152,14 @@ fn rough_pairs(size: u32, frames: u32, pairs: u32, resolution: u32) -> (String, 
     (csv, table)
 }
 
+/// The example scene on `r`, every face every frame, with no automatic probes: the scene's own
+/// spheres stay without probes, so that a baseline has none.
+fn spawn_scene(r: &mut HeadlessRenderer, resolution: u32) {
+    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
+    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
+    scene::spawn(r.world_mut(), resolution, false);
+}
+
 /// `probes` small mirror spheres in a row above the scene, each with its own probe.
 fn spawn_probe_row(r: &mut HeadlessRenderer, probes: u32, resolution: u32) {
     let world = r.world_mut();
@@ -198,9 +205,7 @@ fn attribute(size: u32, frames: u32, probes: u32, resolution: u32, rounds: u32) 
             ),
         );
     });
-    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
-    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
-    scene::spawn(r.world_mut(), resolution, false);
+    spawn_scene(&mut r, resolution);
     spawn_probe_row(&mut r, probes, resolution);
     // Mirrors and glass on layer 1, everything else on layer 0: captures can leave either out.
     let world = r.world_mut();
@@ -291,9 +296,7 @@ fn attribute(size: u32, frames: u32, probes: u32, resolution: u32, rounds: u32) 
 /// renders), each also paused, alternating in one run; medians. Returns a Markdown row.
 fn filter_cost(size: u32, frames: u32, resolution: u32, rounds: u32) -> String {
     let mut r = HeadlessRenderer::new(size, size);
-    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
-    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
-    scene::spawn(r.world_mut(), resolution, false);
+    spawn_scene(&mut r, resolution);
     let world = r.world_mut();
     let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.4).mesh().uv(64, 32));
     let material = world.resource_mut::<Assets<RefractiveMaterial>>().add(RefractiveMaterial::mirror());
@@ -370,12 +373,9 @@ fn measure(
     clustering: LightClustering,
 ) -> (Measurement, String) {
     let mut r = HeadlessRenderer::new(size, size);
-    r.world_mut().insert_resource(CaptureBudget::UNLIMITED);
     r.world_mut().insert_resource(clustering);
     r.world_mut().insert_resource(shading);
-    // The scene's own spheres stay without probes (no automatic ones): the baseline has none.
-    r.world_mut().insert_resource(AutoProbes { enabled: false, ..default() });
-    scene::spawn(r.world_mut(), resolution, false);
+    spawn_scene(&mut r, resolution);
     spawn_probe_row(&mut r, probes, resolution);
     let camera = r.main_camera();
     r.world_mut().spawn((camera, scene::camera_transform()));
